@@ -1,0 +1,4 @@
+"""``python -m almansi``: see :mod:`almansi.cli`."""
+from .cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,156 @@
+"""Conforming meshes of the periodic channel with `triangle`.
+
+The channel ``[x0, x0 + L] x [0, H]`` is one region (the fluid, attribute 0); each
+particle surface is a closed polygon of the requested number of nodes and encloses its
+own region (attribute k + 1).  The outer boundary nodes are placed here and triangle is
+told to add none (switch ``Y``), so the nodes on ``x = x0`` and ``x = x0 + L`` pair up
+for periodicity.  Element size is graded from the surface spacing of each particle,
+
+    h(x) = min(h_far, min_k (h_k + g * dist(x, surface_k))),   h_k = pi d_k / n_k,
+
+by refining with per-triangle area bounds ``sqrt(3)/4 h^2`` until they hold.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import triangle as tr
+
+from .mesh import Mesh, build_mesh
+
+
+class MeshError(ValueError):
+    """A geometry that cannot be meshed as asked."""
+
+
+@dataclass(frozen=True)
+class ParticleShape:
+    """A particle surface for the mesher: a closed counter-clockwise polygon."""
+    points: np.ndarray      # (n_s, 2)
+
+    @staticmethod
+    def circle(center, diameter: float, n: int) -> "ParticleShape":
+        th = 2 * np.pi * np.arange(n) / n
+        r = 0.5 * diameter
+        return ParticleShape(np.stack([center[0] + r * np.cos(th),
+                                       center[1] + r * np.sin(th)], axis=1))
+
+    @property
+    def spacing(self) -> float:
+        d = np.diff(np.vstack([self.points, self.points[:1]]), axis=0)
+        return float(np.mean(np.linalg.norm(d, axis=1)))
+
+
+def _size_function(shapes, h_far, grading):
+    """Return h(points (m, 2)) -> (m,) from the distance to each particle's nodes."""
+    def h(p):
+        out = np.full(p.shape[0], h_far)
+        for s in shapes:
+            # distance to the polygon's vertices is a close enough proxy at this spacing
+            d = np.sqrt(((p[:, None, :] - s.points[None, ::max(1, len(s.points) // 64), :]) ** 2)
+                        .sum(-1)).min(1)
+            d = np.maximum(d - 0.0, 0.0)
+            out = np.minimum(out, s.spacing + grading * d)
+        return out
+    return h
+
+
+def _graded_nodes(a: float, b: float, hfun, n_sample: int = 4001) -> np.ndarray:
+    """Nodes on [a, b] with local spacing ~ hfun(s), both ends included."""
+    s = np.linspace(a, b, n_sample)
+    dens = 1.0 / hfun(s)
+    cum = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(s))])
+    n = max(1, int(round(cum[-1])))
+    return np.interp(np.linspace(0, cum[-1], n + 1), cum, s)
+
+
+def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: float = 0.25,
+                 wall_size: float | None = None, x0: float = 0.0, min_angle: float = 28.0,
+                 max_passes: int = 8) -> Mesh:
+    """Mesh the periodic channel with the given particle shapes.
+
+    Parameters
+    ----------
+    L, H : channel period and height.
+    shapes : sequence of :class:`ParticleShape` (surfaces must lie strictly inside
+        the channel and not cross the periodic cut).
+    far_size : element size far from every particle.
+    grading : growth of the element size with distance from a surface.
+    wall_size : element size along the walls (default ``far_size``).
+    """
+    shapes = list(shapes)
+    for k, s in enumerate(shapes):
+        p = s.points
+        if p[:, 1].min() <= 0 or p[:, 1].max() >= H:
+            raise MeshError(f"particle {k} crosses a wall")
+        if p[:, 0].min() <= x0 or p[:, 0].max() >= x0 + L:
+            raise MeshError(f"particle {k} crosses the periodic cut x = {x0:g}")
+    hfun = _size_function(shapes, far_size, grading)
+    hw = far_size if wall_size is None else wall_size
+
+    def along(points):
+        return hfun(points)
+
+    # walls: bottom (y = 0) and top (y = H); sides share one y distribution
+    hx_b = lambda x: np.minimum(hw, along(np.stack([x, np.zeros_like(x)], 1)))
+    hx_t = lambda x: np.minimum(hw, along(np.stack([x, np.full_like(x, H)], 1)))
+    hy = lambda y: np.minimum(np.minimum(along(np.stack([np.full_like(y, x0), y], 1)),
+                                         along(np.stack([np.full_like(y, x0 + L), y], 1))),
+                              np.where(np.minimum(y, H - y) < hw, hw, far_size))
+    xb = _graded_nodes(x0, x0 + L, hx_b)
+    xt = _graded_nodes(x0, x0 + L, hx_t)
+    ys = _graded_nodes(0.0, H, hy)
+    outer = np.vstack([
+        np.stack([xb, np.zeros_like(xb)], 1)[:-1],                   # bottom, left to right
+        np.stack([np.full_like(ys, x0 + L), ys], 1)[:-1],            # right, upwards
+        np.stack([xt[::-1], np.full_like(xt, H)], 1)[:-1],           # top, right to left
+        np.stack([np.full_like(ys, x0), ys[::-1]], 1)[:-1],          # left, downwards
+    ])
+    n_o = outer.shape[0]
+    verts = [outer]
+    segs = [np.stack([np.arange(n_o), (np.arange(n_o) + 1) % n_o], 1)]
+    regions = [[x0 + 0.5 * (xb[1] - xb[0]), 1e-3 * min(hw, H), 0, 0]]
+    offset = n_o
+    for k, s in enumerate(shapes):
+        n = s.points.shape[0]
+        verts.append(s.points)
+        segs.append(offset + np.stack([np.arange(n), (np.arange(n) + 1) % n], 1))
+        regions.append([*s.points.mean(0), k + 1, 0])
+        offset += n
+    pslg = dict(vertices=np.vstack(verts), segments=np.vstack(segs), regions=np.array(regions))
+    opts = f"pq{min_angle:g}YAa{np.sqrt(3) / 4 * far_size ** 2:.6g}"
+    t = tr.triangulate(pslg, opts)
+    for _ in range(max_passes):
+        v, tri = t["vertices"], t["triangles"]
+        centroid = v[tri].mean(1)
+        target = np.sqrt(3) / 4 * hfun(centroid) ** 2
+        area = 0.5 * np.abs(np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]]))
+        if np.all(area <= 1.5 * target):
+            break
+        t = tr.triangulate(dict(t, triangle_max_area=target), f"rpq{min_angle:g}YAa")
+    v = t["vertices"]
+    tri = t["triangles"]
+    region = np.rint(t["triangle_attributes"][:, 0]).astype(np.int64)
+    # the input vertices come first and keep their indices in triangle's output
+    surfaces, offset = [], n_o
+    for s in shapes:
+        n = s.points.shape[0]
+        surfaces.append(np.arange(offset, offset + n))
+        offset += n
+    if not np.allclose(v[:offset], pslg["vertices"]):
+        raise MeshError("triangle moved an input vertex")
+    return build_mesh(v, tri, region, surfaces, L, H, x0)
+
+
+def case_shapes(case) -> list[ParticleShape]:
+    """Circular particle shapes of a case."""
+    return [ParticleShape.circle(p.center, p.diameter, case.mesh.surface_nodes)
+            for p in case.particles]
+
+
+def case_mesh(case) -> Mesh:
+    """The initial mesh of a case."""
+    c, m = case.channel, case.mesh
+    return channel_mesh(c.L, c.H, case_shapes(case), far_size=m.far_size,
+                        grading=m.grading, wall_size=m.wall_size)

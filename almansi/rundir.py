@@ -1,0 +1,319 @@
+"""The run directory: where one simulation writes its results.
+
+A run directory holds
+
+``case.resolved.toml``
+    the case as run, every key explicit, with a header naming the almansi version and
+    the UTC date;
+``timeseries.csv``
+    one header row, then one row per output time, floats written with ``%.17g`` so that
+    they read back bit for bit;
+``summary.json``
+    final quantities, written atomically (a reader never sees half a file).
+
+:meth:`RunDirectory.create` makes the directory and refuses to reuse a non-empty one
+unless ``force`` is given, in which case only the known outputs are removed.
+"""
+from __future__ import annotations
+
+import csv
+import datetime
+import json
+import numbers
+import os
+import pathlib
+import shutil
+import tempfile
+
+import numpy as np
+
+from .case import Case, CaseError, case_to_toml
+
+RESOLVED_CASE = "case.resolved.toml"
+TIMESERIES = "timeseries.csv"
+SUMMARY = "summary.json"
+#: Names that ``force`` may remove from an existing run directory.  Anything else in
+#: the directory is left alone.
+KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "snapshots", "fields", "figures")
+
+
+class RunDirError(CaseError):
+    """A run directory that cannot be created, reused or written; one-line message."""
+
+
+class RunDirectory:
+    """A run directory at ``path``.
+
+    The constructor only records the path; use :meth:`create` to make a new one.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Directory of the run.
+    force : bool, optional
+        Whether :meth:`create` may reuse a non-empty directory.
+    """
+
+    def __init__(self, path, force: bool = False):
+        self.path = pathlib.Path(path)
+        self.force = force
+        self._created: pathlib.Path | None = None  # topmost folder made by create()
+
+    def __repr__(self) -> str:
+        return f"RunDirectory({str(self.path)!r})"
+
+    @classmethod
+    def create(cls, path, force: bool = False) -> "RunDirectory":
+        """Create (with parents) and return a writable, empty run directory.
+
+        Parameters
+        ----------
+        path : str or os.PathLike
+            Directory to create.
+        force : bool, optional
+            Reuse a non-empty directory, removing the known outputs first.
+
+        Returns
+        -------
+        RunDirectory
+
+        Raises
+        ------
+        RunDirError
+            If ``path`` exists and is not an empty directory (and not ``force``), or it
+            cannot be created or written.  Nothing is left behind in that case.
+        """
+        rd = cls(path, force)
+        p = rd.path
+        if p.exists() and not p.is_dir():
+            raise RunDirError(f"{p}: run directory path exists and is not a directory")
+        if p.is_dir():
+            entries = sorted(e.name for e in p.iterdir())
+            if entries and not force:
+                raise RunDirError(f"{p}: run directory exists and is not empty "
+                                  f"({len(entries)} entries); use --force to overwrite")
+            if force:
+                rd._clear_known_outputs()
+        else:
+            top = p
+            while not top.parent.exists() and top.parent != top:
+                top = top.parent
+            try:
+                p.mkdir(parents=True)
+            except OSError as exc:
+                rd._created = top if top.exists() else None
+                rd.discard()
+                raise RunDirError(f"{p}: cannot create run directory: "
+                                  f"{exc.strerror or exc}") from None
+            rd._created = top
+        rd._check_writable()
+        return rd
+
+    def _clear_known_outputs(self) -> None:
+        for name in KNOWN_OUTPUTS:
+            target = self.path / name
+            try:
+                if target.is_dir() and not target.is_symlink():
+                    shutil.rmtree(target)
+                elif target.exists() or target.is_symlink():
+                    target.unlink()
+            except OSError as exc:
+                raise RunDirError(f"{target}: cannot remove old output: "
+                                  f"{exc.strerror or exc}") from None
+
+    def _check_writable(self) -> None:
+        try:
+            with tempfile.TemporaryFile(dir=self.path):
+                pass
+        except OSError as exc:
+            self.discard()
+            raise RunDirError(f"{self.path}: run directory is not writable: "
+                              f"{exc.strerror or exc}") from None
+
+    def discard(self) -> None:
+        """Remove the folders :meth:`create` made, as far as they are still empty."""
+        if self._created is None:
+            return
+        p = self.path
+        while True:
+            if p.exists():
+                try:
+                    p.rmdir()
+                except OSError:  # not empty (or not ours to remove): stop here
+                    break
+            if p == self._created or p.parent == p:
+                break
+            p = p.parent
+        self._created = None
+
+    # ------------------------------------------------------------------ outputs
+
+    def write_resolved(self, case: Case) -> pathlib.Path:
+        """Write ``case.resolved.toml``: the case with every key explicit.
+
+        Parameters
+        ----------
+        case : Case
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+        """
+        from . import __version__
+
+        now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+        header = f"# almansi {__version__}, resolved case from {case.source}, {now} UTC\n"
+        target = self.path / RESOLVED_CASE
+        _atomic_write(target, header + case_to_toml(case))
+        return target
+
+    def timeseries(self, columns: list[str]) -> "TimeseriesWriter":
+        """Start ``timeseries.csv`` with the given columns.
+
+        Parameters
+        ----------
+        columns : list of str
+            Column names, in order.
+
+        Returns
+        -------
+        TimeseriesWriter
+        """
+        return TimeseriesWriter(self.path / TIMESERIES, columns)
+
+    def write_summary(self, d: dict) -> pathlib.Path:
+        """Write ``summary.json`` atomically (temporary file, then ``os.replace``).
+
+        Parameters
+        ----------
+        d : dict
+            JSON-serialisable values; numpy scalars and arrays and paths are converted.
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+        """
+        target = self.path / SUMMARY
+        _atomic_write(target, json.dumps(d, indent=2, default=_json_default) + "\n")
+        return target
+
+
+def _json_default(obj):
+    """Convert numpy values, paths and sets for ``json.dumps``."""
+    if isinstance(obj, (np.ndarray, np.generic)):
+        return obj.tolist()
+    if isinstance(obj, pathlib.PurePath):
+        return str(obj)
+    if isinstance(obj, (set, frozenset)):
+        return sorted(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
+def _atomic_write(target: pathlib.Path, text: str) -> None:
+    """Write ``text`` to a temporary file next to ``target``, then rename it over ``target``."""
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+            fh.write(text)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, target)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+class TimeseriesWriter:
+    """Rows of ``timeseries.csv``; each row is flushed as soon as it is appended.
+
+    Parameters
+    ----------
+    path : path-like
+        File to write (replaced if it exists).
+    columns : list of str
+        Column names; every row must give exactly these.
+    """
+
+    def __init__(self, path, columns: list[str]):
+        columns = list(columns)
+        if not columns or len(set(columns)) != len(columns):
+            raise ValueError(f"timeseries columns must be non-empty and distinct: {columns}")
+        self.path = pathlib.Path(path)
+        self.columns = columns
+        self._fh = open(self.path, "w", encoding="utf-8", newline="")
+        self._csv = csv.writer(self._fh, lineterminator="\n")
+        self._csv.writerow(columns)
+        self._fh.flush()
+
+    def append(self, row: dict) -> None:
+        """Write one row.
+
+        Parameters
+        ----------
+        row : dict
+            Column name -> value (number, or string); must name every column and no other.
+        """
+        if set(row) != set(self.columns):
+            missing = [c for c in self.columns if c not in row]
+            extra = [c for c in row if c not in self.columns]
+            raise ValueError(f"timeseries row mismatch: missing {missing}, unknown {extra}")
+        self._csv.writerow([_format(row[c]) for c in self.columns])
+        self._fh.flush()
+
+    def close(self) -> None:
+        """Close the file (idempotent)."""
+        if not self._fh.closed:
+            self._fh.close()
+
+    def __enter__(self) -> "TimeseriesWriter":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _format(value) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return str(int(value))
+    if isinstance(value, numbers.Integral):
+        return str(int(value))
+    if isinstance(value, numbers.Real):
+        return "%.17g" % float(value)
+    return str(value)
+
+
+def read_timeseries(path) -> dict[str, np.ndarray]:
+    """Read a ``timeseries.csv`` (or the one in a run directory).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The CSV file, or a run directory holding ``timeseries.csv``.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray
+        One array per column, in file order; float arrays, except for columns that do
+        not parse as numbers, which are string arrays.
+    """
+    path = pathlib.Path(path)
+    if path.is_dir():
+        path = path / TIMESERIES
+    with open(path, encoding="utf-8", newline="") as fh:
+        rows = list(csv.reader(fh))
+    if not rows:
+        raise ValueError(f"{path}: empty timeseries file (no header)")
+    header, body = rows[0], [r for r in rows[1:] if r]
+    out = {}
+    for k, name in enumerate(header):
+        values = [r[k] if k < len(r) else "nan" for r in body]
+        try:
+            out[name] = np.array([float(v) for v in values], dtype=float)
+        except ValueError:
+            out[name] = np.array(values, dtype=str)
+    return out

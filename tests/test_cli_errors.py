@@ -1,0 +1,264 @@
+"""Command line: bad input exits 2 with one line on stderr and writes nothing.
+
+The error cases run ``python -m almansi`` in a subprocess.  The exit codes of a run
+(success, solver failure, interrupt) are checked in-process with a stand-in for
+``almansi.simulation`` that uses the run-directory API the way the solver does.
+"""
+import json
+import math
+import subprocess
+import sys
+import tomllib
+import types
+
+import pytest
+
+from almansi.case import case_from_dict, load_case
+from almansi.cli import main
+from almansi.rundir import RunDirectory, read_timeseries
+
+P = "[[particles]]\ncenter = [{x}, {y}]\n"
+
+BAD = [
+    # id, case text, extra arguments, text the one stderr line must contain
+    ("syntax", "[flow]\nRe = = 1\n", [], "line 2"),
+    ("unknown-section", "[flw]\nRe = 1\n", [], "flw: unknown section"),
+    ("unknown-key", "[flow]\nReynolds = 1\n", [], "flow.Reynolds: unknown key 'flow.Reynolds'; "
+                                                 "did you mean 'flow.Re'?"),
+    ("wrong-type", '[channel]\nH = "eight"\n', [], "channel.H: expected a number"),
+    ("bool-as-number", "[flow]\nRe = false\n", [], "flow.Re: expected a number, got boolean"),
+    ("Re-negative", "[flow]\nRe = -1\n", [], "flow.Re: must be >= 0, got -1.0"),
+    ("Ca-zero", "[flow]\nCa = 0\n", [], "flow.Ca: must be > 0"),
+    ("particle-Ca", P.format(x=4, y=4) + "Ca = -0.1\n", [], "particles[0].Ca: must be > 0"),
+    ("wall", P.format(x=4, y=7.8), [], "particles[0].center: particle crosses the wall"),
+    ("overlap", P.format(x=4, y=4) + P.format(x=4.6, y=4), [],
+     "particles[1].center: overlaps particles[0]"),
+    ("overlap-periodic", P.format(x=15.9, y=4) + P.format(x=0.3, y=4), [],
+     "particles[1].center: overlaps particles[0] across the periodic boundary"),
+    ("surface-nodes", "[mesh]\nsurface_nodes = 8\n", [], "mesh.surface_nodes: must be >= 16"),
+    ("t-end", "[time]\nt_end = 0\n", [], "time.t_end: must be > 0"),
+    ("law", '[flow]\nlaw = "neohookean"\n', [], "flow.law: unknown constitutive law "
+                                                "'neohookean' (valid: almansi, neo_hookean); "
+                                                "did you mean 'neo_hookean'?"),
+    ("scheme", '[time]\nscheme = "bdf"\n', [], "time.scheme: unknown time scheme 'bdf'"),
+    ("linear", '[solver]\nlinear = "pardis"\n', [], "solver.linear: unknown linear solver "
+                                                    "'pardis' (valid: superlu, pardiso); "
+                                                    "did you mean 'pardiso'?"),
+    ("override-bad-value", "", ["--set", "flow.Re=-3"], "flow.Re: must be >= 0"),
+    ("override-unknown-key", "", ["--set", "time.tend=3"], "time.tend: unknown key 'time.tend'; "
+                                                           "did you mean 'time.t_end'?"),
+]
+
+
+def snapshot(root):
+    return sorted(str(p.relative_to(root)) for p in root.rglob("*"))
+
+
+def run_cli(args, cwd):
+    return subprocess.run([sys.executable, "-m", "almansi", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def assert_one_line_error(proc, *fragments):
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert proc.stderr.count("\n") == 1 and proc.stderr.endswith("\n"), proc.stderr
+    assert proc.stderr.startswith("almansi: error: "), proc.stderr
+    for fragment in fragments:
+        assert fragment in proc.stderr, proc.stderr
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    """A folder holding only the case file (written by the test) and a cwd inside it."""
+    (tmp_path / "cwd").mkdir()
+    return tmp_path
+
+
+@pytest.mark.parametrize("text, extra, fragment", [b[1:] for b in BAD], ids=[b[0] for b in BAD])
+def test_bad_case_exits_2_and_writes_nothing(workdir, text, extra, fragment):
+    case = workdir / "case.toml"
+    case.write_text(text)
+    before = snapshot(workdir)
+    proc = run_cli([case, *extra], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{case}: ", fragment)
+    assert proc.stdout == ""
+    assert snapshot(workdir) == before
+
+
+def test_missing_file(workdir):
+    before = snapshot(workdir)
+    proc = run_cli([workdir / "missing.toml"], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(workdir / "missing.toml"), "no such case file")
+    assert snapshot(workdir) == before
+
+
+def test_directory_without_case_file(workdir):
+    (workdir / "empty").mkdir()
+    before = snapshot(workdir)
+    proc = run_cli([workdir / "empty"], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(workdir / "empty"), "no case.toml")
+    assert snapshot(workdir) == before
+
+
+def test_out_under_regular_file(workdir):
+    case = workdir / "case.toml"
+    case.write_text("")
+    (workdir / "blocker").write_text("not a folder")
+    before = snapshot(workdir)
+    target = workdir / "blocker" / "deep" / "run"
+    proc = run_cli([case, "--out", target], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(target), "cannot create run directory")
+    assert snapshot(workdir) == before
+
+
+def test_output_directory_under_regular_file(workdir):
+    case = workdir / "case.toml"
+    case.write_text('[output]\ndirectory = "blocker/run"\n')
+    (workdir / "blocker").write_text("not a folder")
+    before = snapshot(workdir)
+    proc = run_cli([case], cwd=workdir / "cwd")
+    assert_one_line_error(proc, "blocker", "cannot create run directory")
+    assert snapshot(workdir) == before
+
+
+def test_out_is_a_regular_file(workdir):
+    case = workdir / "case.toml"
+    case.write_text("")
+    (workdir / "taken").write_text("x")
+    before = snapshot(workdir)
+    proc = run_cli([case, "--out", workdir / "taken"], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(workdir / "taken"), "not a directory")
+    assert snapshot(workdir) == before
+
+
+def test_non_empty_run_directory_needs_force(workdir):
+    case = workdir / "case.toml"
+    case.write_text("")
+    (workdir / "run").mkdir()
+    (workdir / "run" / "summary.json").write_text("{}")
+    before = snapshot(workdir)
+    proc = run_cli([case], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(workdir / "run"), "--force")
+    assert snapshot(workdir) == before
+    assert (workdir / "run" / "summary.json").read_text() == "{}"
+
+
+def test_dry_run(workdir):
+    case = workdir / "case.toml"
+    case.write_text(P.format(x=4, y=4) + "[flow]\nRe = 0.25\n")
+    before = snapshot(workdir)
+    proc = run_cli([case, "--dry-run", "--set", "time.t_end=3", "--set", "time.scheme=bdf1"],
+                   cwd=workdir / "cwd")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""
+    printed = case_from_dict(tomllib.loads(proc.stdout))
+    expected = load_case(case, overrides=["time.t_end=3", "time.scheme=bdf1"])
+    assert printed == expected
+    assert printed.flow.Re == 0.25 and printed.time.t_end == 3.0
+    assert snapshot(workdir) == before
+
+
+def test_help_has_example():
+    proc = run_cli(["--help"], cwd=None)
+    assert proc.returncode == 0
+    assert "example" in proc.stdout and "--set" in proc.stdout
+
+
+# ----------------------------------------------------------------------------- run exit codes
+
+class SolverFailure(RuntimeError):
+    """Same name as the solver's exception: the command line matches it by name."""
+
+
+def fake_simulation(monkeypatch, behaviour):
+    """Install a stand-in ``almansi.simulation`` whose ``run`` calls ``behaviour``."""
+    calls = []
+
+    def run(case, rundir, quiet):
+        calls.append((case, rundir, quiet))
+        rundir.write_resolved(case)
+        with rundir.timeseries(["t", "x", "step"]) as ts:
+            for k in range(3):
+                ts.append({"t": k * case.time.dt, "x": 1 / 3 + k, "step": k})
+        return behaviour(rundir)
+
+    module = types.ModuleType("almansi.simulation")
+    module.run = run
+    module.SolverFailure = SolverFailure
+    monkeypatch.setitem(sys.modules, "almansi.simulation", module)
+    return calls
+
+
+def succeed(rundir):
+    summary = {"ok": True, "value": math.pi}
+    rundir.write_summary(summary)
+    return summary
+
+
+def test_run_success_writes_outputs(tmp_path, monkeypatch, capsys):
+    calls = fake_simulation(monkeypatch, succeed)
+    case = tmp_path / "case.toml"
+    case.write_text(P.format(x=4, y=4) + "[time]\ndt = 0.1\n")
+    assert main([str(case), "--quiet"]) == 0
+    (loaded, rundir, quiet), = calls
+    assert quiet is True and isinstance(rundir, RunDirectory)
+    assert rundir.path == tmp_path / "run"
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1 and str(tmp_path / "run") in out[0]
+
+    resolved = (tmp_path / "run" / "case.resolved.toml").read_text()
+    assert resolved.startswith("# almansi ")
+    assert case_from_dict(tomllib.loads(resolved)) == loaded
+    series = read_timeseries(tmp_path / "run")
+    assert list(series) == ["t", "x", "step"]
+    assert series["x"].tolist() == [1 / 3, 1 / 3 + 1, 1 / 3 + 2]  # exact, via %.17g
+    assert series["step"].tolist() == [0.0, 1.0, 2.0]
+    assert json.loads((tmp_path / "run" / "summary.json").read_text())["value"] == math.pi
+    assert not [p for p in (tmp_path / "run").iterdir() if p.name.endswith(".tmp")]
+
+
+def test_run_force_reuses_directory(tmp_path, monkeypatch):
+    fake_simulation(monkeypatch, succeed)
+    case = tmp_path / "case.toml"
+    case.write_text("")
+    out = tmp_path / "elsewhere" / "r1"
+    out.mkdir(parents=True)
+    (out / "summary.json").write_text("old")
+    (out / "notes.txt").write_text("mine")
+    assert main([str(case), "--out", str(out), "--quiet"]) == 2
+    assert main([str(case), "--out", str(out), "--force", "--quiet"]) == 0
+    assert json.loads((out / "summary.json").read_text())["ok"] is True
+    assert (out / "notes.txt").read_text() == "mine"
+
+
+def test_solver_failure_exits_3(tmp_path, monkeypatch, capsys):
+    def fail(rundir):
+        raise SolverFailure("Newton did not converge at t = 0.3")
+
+    fake_simulation(monkeypatch, fail)
+    case = tmp_path / "case.toml"
+    case.write_text("")
+    assert main([str(case), "--quiet"]) == 3
+    err = capsys.readouterr().err
+    assert "Newton did not converge" in err and err.count("\n") == 1
+
+
+def test_interrupt_exits_130(tmp_path, monkeypatch):
+    def interrupt(rundir):
+        raise KeyboardInterrupt
+
+    fake_simulation(monkeypatch, interrupt)
+    case = tmp_path / "case.toml"
+    case.write_text("")
+    assert main([str(case), "--quiet"]) == 130
+
+
+def test_other_errors_are_not_hidden(tmp_path, monkeypatch):
+    def crash(rundir):
+        raise ZeroDivisionError("bug")
+
+    fake_simulation(monkeypatch, crash)
+    case = tmp_path / "case.toml"
+    case.write_text("")
+    with pytest.raises(ZeroDivisionError):
+        main([str(case), "--quiet"])
