@@ -59,11 +59,13 @@ class FlowConfig:
 
 @dataclass(frozen=True)
 class ChannelConfig:
-    """``[channel]``: height H, period L and wall shear rate."""
+    """``[channel]``: height H, period L and wall shear rate; the walls stop
+    impulsively at ``stop_time`` (None: they never stop)."""
 
     H: float = field(default=8.0, metadata=_rule(gt=0.0))
     L: float = field(default=16.0, metadata=_rule(gt=0.0))
     wall_speed: float = 1.0
+    stop_time: float | None = field(default=None, metadata=_rule(gt=0.0))
 
 
 @dataclass(frozen=True)
@@ -87,11 +89,17 @@ class MeshConfig:
 
 @dataclass(frozen=True)
 class TimeConfig:
-    """``[time]``: end time, step and time-integration scheme."""
+    """``[time]``: end time, (first) step and time-integration scheme.  With
+    ``adaptive`` the step follows a local error estimate held below ``tol`` (relative),
+    within [dt_min, dt_max]."""
 
     t_end: float = field(default=10.0, metadata=_rule(gt=0.0))
     dt: float = field(default=0.01, metadata=_rule(gt=0.0))
     scheme: str = field(default="bdf2", metadata=_rule(choices=("time scheme", TIME_SCHEMES)))
+    adaptive: bool = True
+    tol: float = field(default=1e-3, metadata=_rule(gt=0.0))
+    dt_min: float = field(default=1e-6, metadata=_rule(gt=0.0))
+    dt_max: float = field(default=0.25, metadata=_rule(gt=0.0))
 
 
 @dataclass(frozen=True)
@@ -108,7 +116,7 @@ class SolverConfig:
 
     linear: str = field(default="superlu",
                         metadata=_rule(choices=("linear solver", LINEAR_SOLVERS)))
-    newton_tol: float = field(default=1e-9, metadata=_rule(gt=0.0))
+    newton_tol: float = field(default=1e-6, metadata=_rule(gt=0.0))
     newton_max_iter: int = field(default=12, metadata=_rule(ge=1))
 
 
@@ -276,6 +284,9 @@ def _convert(value, hint, rule):
         return tuple(_number(v) for v in value)
     if hint is float:
         value = _number(value)
+    elif hint is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"expected true or false, got {_describe(value)}")
     elif hint is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ValueError(f"expected an integer, got {_describe(value)}")
@@ -351,6 +362,9 @@ def _check_consistency(case: Case) -> None:
     if case.time.dt > case.time.t_end:
         raise CaseError(f"{src}: time.dt: must be <= time.t_end ({case.time.t_end!r}), "
                         f"got {case.time.dt!r}")
+    if case.time.dt_min > case.time.dt_max:
+        raise CaseError(f"{src}: time.dt_min: must be <= time.dt_max ({case.time.dt_max!r}), "
+                        f"got {case.time.dt_min!r}")
     H, L = case.channel.H, case.channel.L
     for i, p in enumerate(case.particles):
         (x, y), d = p.center, p.diameter

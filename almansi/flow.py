@@ -1,6 +1,7 @@
 """The incompressible flow problem on a fixed mesh: steady Stokes and Navier-Stokes.
 
-Unknown vector layout ``U = [ux (n_vel), uy (n_vel), p (n_p)]``.  Velocity is P2 and
+Unknown vector layout ``U = [ux (n_vel), uy (n_vel), p (n_p), tau (3 n_tau)]``; the
+solid stress block is present only when the particles are elastic solids.  Velocity is P2 and
 periodic in x; pressure is P1, continuous inside each region and discontinuous between
 regions.  Walls carry Dirichlet velocity (rows replaced by identity rows); one fluid
 pressure DOF is pinned, because the pressure of the periodic channel is defined only up
@@ -18,6 +19,7 @@ import numpy as np
 
 from .elements import p2_dbary, p2_values
 from .kernels.flow import assemble_flow
+from .kernels.solid import assemble_solid
 from .mesh import Mesh
 from .newton import NewtonSolver
 from .pattern import build_pattern
@@ -52,6 +54,43 @@ class FlowDofs:
         return U[2 * self.n_vel:]
 
 
+@dataclass(frozen=True, eq=False)
+class StressDofs:
+    """Solid stress DOFs: three P2 components on the nodes of every solid triangle.
+
+    Global index of component a (xx, xy, yy) at stress node j: ``offset + 3 j + a``.
+    Particles never share a node, so each node belongs to one particle."""
+    offset: int
+    node: np.ndarray        # (n_tau,) P2 node of each stress node
+    tris: np.ndarray        # (n_s,) solid triangles
+    sdofs: np.ndarray       # (n_s, 30): vx (6), vy (6), tau_xx (6), tau_xy (6), tau_yy (6)
+
+    @property
+    def n(self) -> int:
+        return 3 * self.node.size
+
+    @staticmethod
+    def of(mesh: Mesh, flow: FlowDofs) -> "StressDofs":
+        tris = np.flatnonzero(mesh.region > 0)
+        node, local = np.unique(mesh.cells[tris], return_inverse=True)
+        local = local.reshape(-1, 6)
+        tau = flow.n + 3 * local[:, None, :] + np.arange(3)[None, :, None]   # (n_s, 3, 6)
+        sd = np.hstack([flow.edofs[tris, :12], tau.reshape(-1, 18)])
+        return StressDofs(flow.n, node, tris, np.ascontiguousarray(sd, dtype=np.int64))
+
+    def stress(self, U: np.ndarray) -> np.ndarray:
+        """(tau_xx, tau_xy, tau_yy) at every stress node, ``(n_tau, 3)``."""
+        return U[self.offset:self.offset + self.n].reshape(-1, 3)
+
+
+@dataclass(frozen=True)
+class Solid:
+    """The elastic particles of a problem: capillary number per particle and a law."""
+    ca: tuple               # per particle
+    lower: float = 1.0      # law weights, see almansi.constitutive
+    upper: float = 0.0
+
+
 class FlowProblem:
     """Assembles R(U) and J(U) of the flow equations on a mesh.
 
@@ -62,16 +101,29 @@ class FlowProblem:
     viscosity : per-region viscosity, ``(n_regions,)`` (1 for the fluid).
     wall_velocity : function ``(x (m,), y (m,), t) -> (m, 2)`` of the wall values.
     force : optional body force ``(x (..), y (..), t) -> (.., 2)``.
+    solid : optional :class:`Solid`: the particle regions are elastic solids (no
+        viscosity, extra stress unknowns); without it they are fluid of ``viscosity``.
     """
 
     def __init__(self, mesh: Mesh, Re: float, viscosity=None, wall_velocity=None,
-                 force=None):
+                 force=None, solid: Solid | None = None):
         self.mesh = mesh
         self.Re = float(Re)
         self.dofs = FlowDofs.of(mesh)
-        self.pattern = build_pattern(self.dofs.n, [(self.dofs.edofs, self.dofs.edofs)])
+        self.solid = solid if (solid is not None and mesh.n_particles) else None
         n_reg = int(mesh.region.max()) + 1
         visc = np.ones(n_reg) if viscosity is None else np.asarray(viscosity, float)
+        blocks = [(self.dofs.edofs, self.dofs.edofs)]
+        self.n = self.dofs.n
+        if self.solid is not None:
+            visc = np.concatenate([visc[:1], np.zeros(n_reg - 1)])
+            self.stress = StressDofs.of(mesh, self.dofs)
+            blocks.append((self.stress.sdofs, self.stress.sdofs))
+            self.n += self.stress.n
+            ca = np.asarray(self.solid.ca, float)
+            self._ca = ca[mesh.region[self.stress.tris] - 1]            # (n_s,)
+            self._solid_tris = np.ascontiguousarray(mesh.triangles[self.stress.tris])
+        self.pattern = build_pattern(self.n, blocks)
         self.mu = visc[mesh.region]                                     # (n_t,)
         self.wall_velocity = wall_velocity
         self.force = force
@@ -86,7 +138,7 @@ class FlowProblem:
         self._dir_pos = np.concatenate([np.arange(ip[r], ip[r + 1]) for r in self.dirichlet_rows])
         self._dir_diag = self.pattern.diag[self.dirichlet_rows]
         self._no_force = np.zeros((0, W5.size, 2))
-        self._zeros = np.zeros(self.dofs.n)
+        self._zeros = np.zeros(self.n)
 
     # ---------------------------------------------------------------- boundary data
     def dirichlet_values(self, t: float) -> np.ndarray:
@@ -113,34 +165,44 @@ class FlowProblem:
 
     # ---------------------------------------------------------------- assembly
     def assemble(self, U, t, a0=0.0, hist=None, mesh_velocity=None, inertia=None,
-                 force_q=None):
-        """Residual and Jacobian at U.  ``du/dt ~ a0 U + hist``.
+                 force_q=None, vertices=None, jacobian=True):
+        """Residual and Jacobian at U.  ``du/dt ~ a0 U + hist`` (also for the stress).
 
+        ``vertices`` overrides the mesh geometry (ALE iterations on a fixed topology).
         Returns ``(A csr_matrix, R (N,))`` with Dirichlet rows replaced by identity rows
-        and residual ``U - g`` there.
+        and residual ``U - g`` there; ``A`` is None when ``jacobian`` is False.
         """
         m = self.mesh
+        verts = m.vertices if vertices is None else vertices
         inertia = self.Re > 0 if inertia is None else inertia
-        data = np.zeros(self.pattern.nnz)
-        R = np.zeros(self.dofs.n)
+        hist = self._zeros if hist is None else hist
+        wm = self._zeros if mesh_velocity is None else mesh_velocity
+        data = np.zeros(self.pattern.nnz if jacobian else 0)
+        jac = bool(jacobian)
+        R = np.zeros(self.n)
         fq = self.force_at_quadrature(t) if force_q is None else force_q
-        assemble_flow(m.vertices, m.triangles, self.dofs.edofs, self.mu, U,
-                      self._zeros if hist is None else hist,
-                      self._zeros if mesh_velocity is None else mesh_velocity,
+        assemble_flow(verts, m.triangles, self.dofs.edofs, self.mu, U, hist, wm,
                       fq, self.Re, float(a0), bool(inertia), BARY5, W5, _PHI5, _DPHI5,
-                      self.pattern.maps[0], data, R)
+                      self.pattern.maps[0], data, R, jac)
+        if self.solid is not None:
+            assemble_solid(verts, self._solid_tris, self.stress.sdofs, self._ca,
+                           self.solid.lower, self.solid.upper, U, hist, wm, float(a0),
+                           W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac)
+        R[self.dirichlet_rows] = U[self.dirichlet_rows] - self.dirichlet_values(t)
+        if not jacobian:
+            return None, R
         data[self._dir_pos] = 0.0
         data[self._dir_diag] = 1.0
-        R[self.dirichlet_rows] = U[self.dirichlet_rows] - self.dirichlet_values(t)
         return self.pattern.matrix(data), R
 
     # ---------------------------------------------------------------- solves
     def solve_steady(self, newton: NewtonSolver, U=None, t=0.0):
         """Steady state (Stokes when Re = 0, Navier-Stokes otherwise)."""
-        U = np.zeros(self.dofs.n) if U is None else U.copy()
+        U = np.zeros(self.n) if U is None else U.copy()
         self.impose(U, t)
         fq = self.force_at_quadrature(t)
-        stats = newton.solve(lambda V: self.assemble(V, t, force_q=fq), U, id(self.pattern))
+        stats = newton.solve(lambda V, jac=True: self.assemble(V, t, force_q=fq, jacobian=jac),
+                             U, id(self.pattern))
         return U, stats
 
     def step(self, newton: NewtonSolver, U_now, U_prev, t_new, coeffs):
@@ -150,6 +212,7 @@ class FlowProblem:
         U = U_now.copy()
         self.impose(U, t_new)
         fq = self.force_at_quadrature(t_new)
-        stats = newton.solve(lambda V: self.assemble(V, t_new, a0, hist, force_q=fq),
-                             U, id(self.pattern))
+        stats = newton.solve(
+            lambda V, jac=True: self.assemble(V, t_new, a0, hist, force_q=fq, jacobian=jac),
+            U, id(self.pattern))
         return U, stats

@@ -16,7 +16,7 @@ Moving the mesh (ALE) or remeshing returns a new :class:`Mesh`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -45,6 +45,8 @@ class Mesh:
     p_vertex: np.ndarray = field(default=None)     # (n_p,) a vertex carrying each pressure DOF
     wall_bottom: np.ndarray = field(default=None)  # P2 nodes on y = 0
     wall_top: np.ndarray = field(default=None)     # P2 nodes on y = H
+    surface_mid: tuple = ()                        # per particle: (n_s,) P2 midpoint node
+                                                   # of surface edge (s_i, s_{i+1})
 
     @property
     def n_particles(self) -> int:
@@ -55,9 +57,11 @@ class Mesh:
         return self.triangles.shape[0]
 
     def with_vertices(self, vertices: np.ndarray) -> "Mesh":
-        """The same topology on moved vertices (ALE): a new mesh."""
-        return build_mesh(vertices, self.triangles, self.region, self.surfaces,
-                          self.L, self.H, self.x0)
+        """The same topology on moved vertices (ALE): a new mesh sharing every
+        topological array.  Periodic and wall nodes must not have left their lines."""
+        v = np.ascontiguousarray(vertices, dtype=np.float64)
+        mid = 0.5 * (v[self.edges[:, 0]] + v[self.edges[:, 1]])
+        return replace(self, vertices=v, nodes=np.vstack([v, mid]))
 
 
 def _unique_edges(triangles: np.ndarray, n_v: int):
@@ -105,6 +109,12 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
     key = corner_master * n_regions + region[:, None]
     pkeys, p_inv = np.unique(key.ravel(), return_inverse=True)
     p_cells = p_inv.reshape(-1, 3)
+    ekey = edges[:, 0] * n_v + edges[:, 1]
+    surface_mid = []
+    for s in surfaces:
+        s = np.asarray(s, dtype=np.int64)
+        a, b = s, np.roll(s, -1)
+        surface_mid.append(n_v + np.searchsorted(ekey, np.minimum(a, b) * n_v + np.maximum(a, b)))
     wall_bottom = np.flatnonzero(np.abs(nodes[:, 1]) < tol)
     wall_top = np.flatnonzero(np.abs(nodes[:, 1] - H) < tol)
     return Mesh(vertices=vertices, triangles=triangles, region=region,
@@ -114,7 +124,7 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
                 p_cells=p_cells.astype(np.int64), n_p=int(pkeys.size),
                 p_region=(pkeys % n_regions).astype(np.int64),
                 p_vertex=(pkeys // n_regions).astype(np.int64),
-                wall_bottom=wall_bottom, wall_top=wall_top)
+                wall_bottom=wall_bottom, wall_top=wall_top, surface_mid=tuple(surface_mid))
 
 
 def signed_areas(mesh_or_vertices, triangles=None) -> np.ndarray:

@@ -125,7 +125,8 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
         v, tri = t["vertices"], t["triangles"]
         centroid = v[tri].mean(1)
         target = np.sqrt(3) / 4 * hfun(centroid) ** 2
-        area = 0.5 * np.abs(np.cross(v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]]))
+        e1, e2 = v[tri[:, 1]] - v[tri[:, 0]], v[tri[:, 2]] - v[tri[:, 0]]
+        area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         if np.all(area <= 1.5 * target):
             break
         t = tr.triangulate(dict(t, triangle_max_area=target), f"rpq{min_angle:g}YAa")

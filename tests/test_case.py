@@ -36,7 +36,8 @@ def test_defaults():
     assert (case.time.t_end, case.time.dt, case.time.scheme) == (10.0, 0.01, "bdf2")
     assert (case.output.directory, case.output.interval) == ("run", 0.5)
     assert (case.solver.linear, case.solver.newton_tol,
-            case.solver.newton_max_iter) == ("superlu", 1e-9, 12)
+            case.solver.newton_max_iter) == ("superlu", 1e-6, 12)
+    assert (case.time.adaptive, case.time.tol, case.channel.stop_time) == (True, 1e-3, None)
     assert case.flow.law in CONSTITUTIVE_LAWS
     assert case.time.scheme in TIME_SCHEMES
     assert case.solver.linear in LINEAR_SOLVERS

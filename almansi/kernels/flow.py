@@ -23,14 +23,15 @@ N_LOC = 15
 
 @njit(cache=True)
 def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
-                  Re, a0, inertia, bary, wq, phi, dphi, bmap, data, res):
+                  Re, a0, inertia, bary, wq, phi, dphi, bmap, data, res, want_jac):
     """Add the flow residual and Jacobian of every element.
 
     vertices (n_v, 2); triangles (n_t, 3); edofs (n_t, 15) global DOFs;
     mu (n_t,); U, Hist, Wm (N,) current unknowns, time history h, mesh velocity
     (velocity slots used); force (n_t, n_q, 2) or (0, n_q, 2) for none;
     bary (n_q, 3), wq (n_q,), phi (n_q, 6) P2 values, dphi (n_q, 6, 3) P2 barycentric
-    derivatives; bmap (n_t, 15, 15) CSR positions; data (nnz,) and res (N,) are added to.
+    derivatives; bmap (n_t, 15, 15) CSR positions; data (nnz,) and res (N,) are added to;
+    with ``want_jac`` False only the residual is computed (modified Newton reuses J).
     """
     n_t = triangles.shape[0]
     n_q = wq.shape[0]
@@ -106,6 +107,8 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
                 Fe[6 + i] += dA * (r1 * phi[q, i] + S01 * g[i, 0] + S11 * g[i, 1])
             for k in range(3):
                 Fe[12 + k] -= dA * bary[q, k] * div
+            if not want_jac:
+                continue
             # Jacobian
             for i in range(6):
                 fi = phi[q, i] * dA
@@ -118,8 +121,8 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
                     lap = gix * gjx + giy * gjy
                     # viscous: mu (delta_ce grad phi_j . grad phi_i + d_c phi_j d_e phi_i)
                     Ke[i, j] += m * (lap + gjx * gix)
-                    Ke[i, 6 + j] += m * gjy * gix
-                    Ke[6 + i, j] += m * gjx * giy
+                    Ke[i, 6 + j] += m * gjx * giy
+                    Ke[6 + i, j] += m * gjy * gix
                     Ke[6 + i, 6 + j] += m * (lap + gjy * giy)
                     if inertia:
                         adv = Re * (a0 * fj + c0 * gjx + c1 * gjy) * fi
@@ -135,5 +138,7 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
                     Ke[12 + k, 6 + i] -= bk * giy
         for i in range(N_LOC):
             res[edofs[e, i]] += Fe[i]
-            for j in range(N_LOC):
-                data[bmap[e, i, j]] += Ke[i, j]
+        if want_jac:
+            for i in range(N_LOC):
+                for j in range(N_LOC):
+                    data[bmap[e, i, j]] += Ke[i, j]

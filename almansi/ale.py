@@ -1,0 +1,133 @@
+"""ALE mesh motion.
+
+The mesh velocity v_m solves, on the vertices (P1),
+
+    div(k grad v_m) = 0,   k = 1 / (element area),
+
+with v_m = 0 on the walls and on the periodic sides, and on every particle surface
+
+    v_m = V + ((v - V) . n) n,     V = (1/|Omega_k|) int_{Omega_k} v dA,
+
+so the mesh follows the surface normally and translates with the particle but does not
+rotate with the tank-treading material.  Edges stay straight: a midpoint moves with the
+mean of its two vertices.  Positions follow the time scheme of the flow,
+
+    a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
+
+so the discrete mesh velocity is exactly the one used in the ALE convective terms.
+"""
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .mesh import Mesh, signed_areas
+
+
+def vertex_normals(points: np.ndarray) -> np.ndarray:
+    """Outward unit normals ``(n, 2)`` at the vertices of a counter-clockwise polygon
+    ``points (n, 2)``: perpendicular to the chord between the two neighbours."""
+    chord = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
+    n = np.stack([chord[:, 1], -chord[:, 0]], axis=1)
+    return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def particle_mean_velocity(mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
+    """Area-averaged velocity of each particle, ``(n_particles, 2)``.
+
+    On a straight triangle int phi_i = 0 for the P2 vertex functions and |T|/3 for the
+    midpoint ones, so int_T v = |T|/3 (v_3 + v_4 + v_5)."""
+    A = signed_areas(mesh)
+    out = np.zeros((mesh.n_particles, 2))
+    for k in range(mesh.n_particles):
+        t = np.flatnonzero(mesh.region == k + 1)
+        s = (A[t, None] / 3.0) * vel_nodes[mesh.cells[t, 3:]].sum(1)
+        out[k] = s.sum(0) / A[t].sum()
+    return out
+
+
+def surface_flux(mesh: Mesh, k: int, vel_nodes: np.ndarray) -> float:
+    """Outward material flux through particle k's polygon, exact for P2 velocity."""
+    s = mesh.surfaces[k]
+    P = mesh.vertices[s]
+    d = np.roll(P, -1, 0) - P                              # edge vectors (n_s, 2)
+    n_len = np.stack([d[:, 1], -d[:, 0]], 1)               # outward normal * length
+    va, vb = vel_nodes[s], vel_nodes[np.roll(s, -1)]
+    vm = vel_nodes[mesh.surface_mid[k]]
+    return float(np.sum(n_len * (va + 4 * vm + vb)) / 6.0)
+
+
+class MeshMotion:
+    """Mesh-velocity solver on one mesh topology (factor once per geometry update)."""
+
+    def __init__(self, mesh: Mesh):
+        self.topology = mesh
+        n_v = mesh.vertices.shape[0]
+        x = mesh.vertices[:, 0]
+        tol = 1e-9 * max(mesh.L, mesh.H)
+        fixed = np.zeros(n_v, bool)
+        fixed[mesh.wall_bottom[mesh.wall_bottom < n_v]] = True
+        fixed[mesh.wall_top[mesh.wall_top < n_v]] = True
+        fixed |= (np.abs(x - mesh.x0) < tol) | (np.abs(x - mesh.x0 - mesh.L) < tol)
+        self.surface = np.concatenate(mesh.surfaces) if mesh.surfaces else np.zeros(0, int)
+        fixed[self.surface] = True
+        self.free = np.flatnonzero(~fixed)
+        self.bound = np.flatnonzero(fixed)
+        self._lu = None
+
+    def refactor(self, mesh: Mesh) -> None:
+        """Build and factor the k = 1/area Laplacian on the current geometry."""
+        v, t = mesh.vertices, mesh.triangles
+        A = signed_areas(mesh)
+        p0, p1, p2 = v[t[:, 0]], v[t[:, 1]], v[t[:, 2]]
+        # gradients of the P1 hat functions (n_t, 3, 2)
+        g = np.stack([np.stack([p1[:, 1] - p2[:, 1], p2[:, 0] - p1[:, 0]], -1),
+                      np.stack([p2[:, 1] - p0[:, 1], p0[:, 0] - p2[:, 0]], -1),
+                      np.stack([p0[:, 1] - p1[:, 1], p1[:, 0] - p0[:, 0]], -1)], 1)
+        g /= (2 * A)[:, None, None]
+        Ke = np.einsum("tid,tjd->tij", g, g) * A[:, None, None]     # int grad.grad
+        Ke *= (1.0 / A)[:, None, None]                               # k = 1 / area
+        n_v = v.shape[0]
+        K = sp.coo_matrix((Ke.ravel(), (np.repeat(t, 3, 1).ravel(), np.tile(t, (1, 3)).ravel())),
+                          shape=(n_v, n_v)).tocsr()
+        self._K_fb = K[self.free][:, self.bound]
+        self._lu = spla.splu(K[self.free][:, self.free].tocsc())
+
+    def surface_velocity(self, mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
+        """Mesh velocity at the surface vertices (concatenated loops), ``(n_surf, 2)``.
+
+        The polygon's area changes at dA/dt = sum_i |c_i|/2 (v_m,i . n_i) (c_i the chord
+        between the neighbours of vertex i), while the material flux through its
+        straight edges is, exactly for P2 velocity, sum_e l_e n_e . (v_a + 4 v_ab + v_b)/6
+        (zero when the solid is incompressible).  A uniform normal correction makes the
+        two agree, so the surface conserves the particle's area as the solid does.
+        """
+        V = particle_mean_velocity(mesh, vel_nodes)
+        out = []
+        for k, s in enumerate(mesh.surfaces):
+            P = mesh.vertices[s]
+            n = vertex_normals(P)
+            half_chord = 0.5 * np.linalg.norm(np.roll(P, -1, 0) - np.roll(P, 1, 0), axis=1)
+            un = np.sum((vel_nodes[s] - V[k]) * n, 1)
+            flux = surface_flux(mesh, k, vel_nodes)
+            un += (flux - np.sum(half_chord * un)) / np.sum(half_chord)
+            out.append(V[k] + un[:, None] * n)
+        return np.vstack(out) if out else np.zeros((0, 2))
+
+    def velocity(self, mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
+        """Mesh velocity at every vertex, ``(n_v, 2)``; ``vel_nodes (n_n, 2)``."""
+        if self._lu is None:
+            self.refactor(mesh)
+        w = np.zeros((mesh.vertices.shape[0], 2))
+        if self.surface.size:
+            w[self.surface] = self.surface_velocity(mesh, vel_nodes)
+        rhs = -(self._K_fb @ w[self.bound])
+        w[self.free] = self._lu.solve(np.ascontiguousarray(rhs))
+        return w
+
+
+def node_velocity(mesh: Mesh, w_vertices: np.ndarray) -> np.ndarray:
+    """Vertex velocities extended to all P2 nodes (straight edges), ``(n_n, 2)``."""
+    e = mesh.edges
+    return np.vstack([w_vertices, 0.5 * (w_vertices[e[:, 0]] + w_vertices[e[:, 1]])])

@@ -1,0 +1,167 @@
+"""Element loop for the solid: stress divergence in the momentum equation and the
+constitutive equation of the extra stress tau (P2, three components, solid only).
+
+For a solid triangle, with test functions w (velocity) and S (stress), c = v - v_m the
+velocity relative to the mesh, L = grad v and F the objective terms of the law
+(:mod:`almansi.constitutive`):
+
+    R_w += int tau : grad w
+    R_S  = int [ Ca (a0 tau + h + (c . grad) tau + F(tau, L)) - (L + L^T) ] : S
+
+where a0 tau + h is the time-discretized d tau/dt|_mesh.  The Jacobian is exact with
+respect to (v, tau) at fixed mesh velocity.  Local DOF order: vx (6), vy (6),
+tau_xx (6), tau_xy (6), tau_yy (6).
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..constitutive import objective_terms
+from ..elements import affine_geometry, p2_gradients
+
+N_LOC = 30
+
+
+@njit(cache=True)
+def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0,
+                   wq, phi, dphi, smap, data, res, want_jac):
+    """Add the solid terms of every solid triangle.
+
+    vertices (n_v, 2); triangles (n_s, 3) the solid triangles; sdofs (n_s, 30) global
+    DOFs; ca (n_s,) capillary number; lower, upper: law weights; U, Hist (N,) unknowns
+    and stress history h; Wm (N,) mesh velocity in the velocity slots; wq (n_q,),
+    phi (n_q, 6), dphi (n_q, 6, 3); smap (n_s, 30, 30) CSR positions; data, res added to
+    (data only when ``want_jac``).
+    """
+    n_s = triangles.shape[0]
+    n_q = wq.shape[0]
+    x = np.empty(3)
+    y = np.empty(3)
+    gl = np.empty((3, 2))
+    g = np.empty((6, 2))
+    Ke = np.empty((N_LOC, N_LOC))
+    Fe = np.empty(N_LOC)
+    ue = np.empty((2, 6))
+    ce = np.empty((2, 6))
+    te = np.empty((3, 6))
+    he = np.empty((3, 6))
+    tq = np.empty(3)
+    hq = np.empty(3)
+    gt = np.empty((3, 2))          # grad tau_a at the point
+    dFdT = np.empty((3, 3))        # d F_a / d tau_b
+    dFdL = np.empty((3, 2, 2))     # d F_a / d L_cd
+    for e in range(n_s):
+        for k in range(3):
+            x[k] = vertices[triangles[e, k], 0]
+            y[k] = vertices[triangles[e, k], 1]
+        area = affine_geometry(x, y, gl)
+        for i in range(6):
+            for c in range(2):
+                d = sdofs[e, 6 * c + i]
+                ue[c, i] = U[d]
+                ce[c, i] = U[d] - Wm[d]
+            for a in range(3):
+                d = sdofs[e, 12 + 6 * a + i]
+                te[a, i] = U[d]
+                he[a, i] = Hist[d]
+        Ke[:, :] = 0.0
+        Fe[:] = 0.0
+        Ca = ca[e]
+        for q in range(n_q):
+            p2_gradients(dphi[q], gl, g)
+            dA = wq[q] * area
+            c0 = 0.0
+            c1 = 0.0
+            L00 = 0.0
+            L01 = 0.0
+            L10 = 0.0
+            L11 = 0.0
+            for i in range(6):
+                c0 += ce[0, i] * phi[q, i]
+                c1 += ce[1, i] * phi[q, i]
+                L00 += ue[0, i] * g[i, 0]
+                L01 += ue[0, i] * g[i, 1]
+                L10 += ue[1, i] * g[i, 0]
+                L11 += ue[1, i] * g[i, 1]
+            for a in range(3):
+                tq[a] = 0.0
+                hq[a] = 0.0
+                gt[a, 0] = 0.0
+                gt[a, 1] = 0.0
+                for i in range(6):
+                    tq[a] += te[a, i] * phi[q, i]
+                    hq[a] += he[a, i] * phi[q, i]
+                    gt[a, 0] += te[a, i] * g[i, 0]
+                    gt[a, 1] += te[a, i] * g[i, 1]
+            txx, txy, tyy = tq[0], tq[1], tq[2]
+            Fxx, Fxy, Fyy = objective_terms(lower, upper, txx, txy, tyy, L00, L01, L10, L11)
+            lu = lower - upper
+            dFdT[0, 0] = 2.0 * lu * L00
+            dFdT[0, 1] = 2.0 * (lower * L10 - upper * L01)
+            dFdT[0, 2] = 0.0
+            dFdT[1, 0] = lower * L01 - upper * L10
+            dFdT[1, 1] = lu * (L00 + L11)
+            dFdT[1, 2] = lower * L10 - upper * L01
+            dFdT[2, 0] = 0.0
+            dFdT[2, 1] = 2.0 * (lower * L01 - upper * L10)
+            dFdT[2, 2] = 2.0 * lu * L11
+            dFdL[0, 0, 0] = 2.0 * lu * txx
+            dFdL[0, 0, 1] = -2.0 * upper * txy
+            dFdL[0, 1, 0] = 2.0 * lower * txy
+            dFdL[0, 1, 1] = 0.0
+            dFdL[1, 0, 0] = lu * txy
+            dFdL[1, 0, 1] = lower * txx - upper * tyy
+            dFdL[1, 1, 0] = lower * tyy - upper * txx
+            dFdL[1, 1, 1] = lu * txy
+            dFdL[2, 0, 0] = 0.0
+            dFdL[2, 0, 1] = 2.0 * lower * txy
+            dFdL[2, 1, 0] = -2.0 * upper * txy
+            dFdL[2, 1, 1] = 2.0 * lu * tyy
+            # constitutive residual at the point, per component
+            r0 = Ca * (a0 * txx + hq[0] + c0 * gt[0, 0] + c1 * gt[0, 1] + Fxx) - 2.0 * L00
+            r1 = Ca * (a0 * txy + hq[1] + c0 * gt[1, 0] + c1 * gt[1, 1] + Fxy) - (L01 + L10)
+            r2 = Ca * (a0 * tyy + hq[2] + c0 * gt[2, 0] + c1 * gt[2, 1] + Fyy) - 2.0 * L11
+            for i in range(6):
+                Fe[i] += dA * (txx * g[i, 0] + txy * g[i, 1])
+                Fe[6 + i] += dA * (txy * g[i, 0] + tyy * g[i, 1])
+                Fe[12 + i] += dA * r0 * phi[q, i]
+                Fe[18 + i] += dA * r1 * phi[q, i]
+                Fe[24 + i] += dA * r2 * phi[q, i]
+            if not want_jac:
+                continue
+            for i in range(6):
+                fi = phi[q, i] * dA
+                for j in range(6):
+                    fj = phi[q, j]
+                    gjx = g[j, 0]
+                    gjy = g[j, 1]
+                    # momentum rows, stress columns: tau : grad w
+                    Ke[i, 12 + j] += fj * g[i, 0] * dA
+                    Ke[i, 18 + j] += fj * g[i, 1] * dA
+                    Ke[6 + i, 18 + j] += fj * g[i, 0] * dA
+                    Ke[6 + i, 24 + j] += fj * g[i, 1] * dA
+                    # stress rows, stress columns
+                    tr = Ca * (a0 * fj + c0 * gjx + c1 * gjy) * fi
+                    for a in range(3):
+                        Ke[12 + 6 * a + i, 12 + 6 * a + j] += tr
+                        for b in range(3):
+                            Ke[12 + 6 * a + i, 12 + 6 * b + j] += Ca * dFdT[a, b] * fj * fi
+                    # stress rows, velocity columns (component cc of node j)
+                    for cc in range(2):
+                        for a in range(3):
+                            v = Ca * (fj * gt[a, cc] + dFdL[a, cc, 0] * gjx
+                                      + dFdL[a, cc, 1] * gjy)
+                            Ke[12 + 6 * a + i, 6 * cc + j] += v * fi
+                    # - (L + L^T): xx row 2 d_x phi_j (vx); xy row d_y phi_j (vx) +
+                    # d_x phi_j (vy); yy row 2 d_y phi_j (vy)
+                    Ke[12 + i, j] -= 2.0 * gjx * fi
+                    Ke[18 + i, j] -= gjy * fi
+                    Ke[18 + i, 6 + j] -= gjx * fi
+                    Ke[24 + i, 6 + j] -= 2.0 * gjy * fi
+        for i in range(N_LOC):
+            res[sdofs[e, i]] += Fe[i]
+        if want_jac:
+            for i in range(N_LOC):
+                for j in range(N_LOC):
+                    data[smap[e, i, j]] += Ke[i, j]

@@ -1,0 +1,126 @@
+"""Implicit ALE time steps of the monolithic problem.
+
+One step from t^n to t^{n+1} = t^n + dt solves, with the scheme's coefficients
+(a0, a1, a2), the residual of :class:`~almansi.flow.FlowProblem` on the mesh at
+t^{n+1} whose vertices satisfy
+
+    a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1}(v^{n+1}, x^{n+1})
+
+(:mod:`almansi.ale`).  The mesh position is updated inside the Newton iteration from
+the latest iterate (a fixed point folded into modified Newton), so the step is fully
+implicit: the surface moves with the normal velocity of the material at t^{n+1}.
+A step whose Newton iteration fails or whose mesh inverts raises :class:`StepRejected`
+and leaves the state untouched, so the caller can retry it smaller.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .ale import MeshMotion, node_velocity
+from .flow import FlowProblem
+from .mesh import signed_areas
+from .newton import NewtonFailure, NewtonSolver
+from .timeschemes import scheme
+
+
+class StepRejected(RuntimeError):
+    """The step could not be taken at this size (state unchanged)."""
+
+
+@dataclass(frozen=True, eq=False)
+class State:
+    t: float
+    step: int
+    U: np.ndarray                      # (N,) unknowns at t
+    X: np.ndarray                      # (n_v, 2) vertices at t
+    U_prev: np.ndarray | None = None   # at the previous time level
+    X_prev: np.ndarray | None = None
+    dt_prev: float | None = None
+
+
+@dataclass
+class StepInfo:
+    dt: float
+    newton_iterations: int
+    factorizations: int
+
+
+class Stepper:
+    """Takes implicit steps of ``problem``; moves the mesh when it has particles."""
+
+    def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2"):
+        self.problem = problem
+        self.newton = newton
+        self.coeffs = scheme(scheme_name)
+        self.moving = problem.mesh.n_particles > 0
+        self.motion = MeshMotion(problem.mesh) if self.moving else None
+        m = problem.mesh
+        self._vel_slots = (m.vel_dof, m.n_vel + m.vel_dof)
+
+    def initial_state(self) -> State:
+        return State(t=0.0, step=0, U=np.zeros(self.problem.n),
+                     X=self.problem.mesh.vertices.copy())
+
+    # ------------------------------------------------------------------ helpers
+    def nodal_velocity(self, U: np.ndarray) -> np.ndarray:
+        """Velocity at every P2 node, ``(n_n, 2)``."""
+        return np.stack([U[self._vel_slots[0]], U[self._vel_slots[1]]], axis=1)
+
+    def _mesh_velocity_vector(self, w_vertices, mesh):
+        wn = node_velocity(mesh, w_vertices)
+        Wm = np.zeros(self.problem.n)
+        Wm[self._vel_slots[0]] = wn[:, 0]
+        Wm[self._vel_slots[1]] = wn[:, 1]
+        return Wm
+
+    # ------------------------------------------------------------------ the step
+    def step(self, state: State, dt: float) -> tuple[State, StepInfo]:
+        prob = self.problem
+        a0, a1, a2 = self.coeffs(dt, state.dt_prev)
+        U_prev = state.U if state.U_prev is None else state.U_prev
+        hist = a1 * state.U + a2 * U_prev
+        t_new = state.t + dt
+        U = state.U.copy()
+        if state.U_prev is not None:         # linear extrapolation as the first guess
+            U += (dt / state.dt_prev) * (state.U - state.U_prev)
+        prob.impose(U, t_new)
+        f0 = self.newton.total_factorizations
+        topo = prob.mesh
+        if not self.moving:
+            assemble = lambda V, jac=True: prob.assemble(V, t_new, a0, hist, jacobian=jac)
+            X_new = state.X
+        else:
+            Xn = state.X
+            Xp = Xn if state.X_prev is None else state.X_prev
+            self.motion.refactor(topo.with_vertices(Xn))
+            geo = {"X": Xn}
+
+            def positions(V, X):
+                w = self.motion.velocity(topo.with_vertices(X), self.nodal_velocity(V))
+                return (w - a1 * Xn - a2 * Xp) / a0, w
+
+            geo["X"], _ = positions(U, Xn)
+
+            def assemble(V, jac=True):
+                X, w = positions(V, geo["X"])
+                geo["X"] = X
+                return prob.assemble(V, t_new, a0, hist, self._mesh_velocity_vector(w, topo),
+                                     vertices=X, jacobian=jac)
+
+        try:
+            stats = self.newton.solve(assemble, U, id(prob.pattern))
+        except NewtonFailure as exc:
+            raise StepRejected(f"Newton failed at t = {t_new:.6g} (dt = {dt:.3g}): {exc}") from exc
+        if self.moving:
+            X_new, _ = positions(U, geo["X"])
+            if np.any(signed_areas(X_new, topo.triangles) <= 0):
+                raise StepRejected(f"the mesh inverts at t = {t_new:.6g} (dt = {dt:.3g})")
+        new = State(t=t_new, step=state.step + 1, U=U, X=X_new, U_prev=state.U,
+                    X_prev=state.X, dt_prev=dt)
+        return new, StepInfo(dt, stats.iterations, self.newton.total_factorizations - f0)
+
+    def mesh_at(self, state: State):
+        """The mesh at a state's time."""
+        return self.problem.mesh.with_vertices(state.X) if self.moving else self.problem.mesh

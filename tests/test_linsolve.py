@@ -1,0 +1,271 @@
+"""Tests of almansi.linsolve on generated saddle-point systems."""
+import builtins
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from almansi import linsolve
+from almansi.linsolve import LinearSolverError, make_solver, nested_dissection
+from almansi.registry import LINEAR_SOLVERS, UnknownName
+
+
+def _diff(m, h):
+    """(m-1) x m forward difference."""
+    return sp.diags([-np.ones(m - 1), np.ones(m - 1)], [0, 1], shape=(m - 1, m)) / h
+
+
+def _lap1(m, h):
+    return sp.diags([-np.ones(m - 1), 2 * np.ones(m), -np.ones(m - 1)], [-1, 0, 1]) / h**2
+
+
+def _conv1(m, h):
+    return sp.diags([-np.ones(m - 1), np.ones(m - 1)], [-1, 1], shape=(m, m)) / (2 * h)
+
+
+def stokes_mac(m, convection=3.0, pinned=True, seed=0, scale=1.0):
+    """Staggered-grid (MAC) Oseen system on the unit square, m x m pressure cells.
+
+    [[A, B^T], [B, 0]]: A = -Laplacian + convection for each velocity component
+    (non-symmetric values), B the discrete divergence; boundary-face velocities get
+    identity rows (kept in the pattern as stored zeros), one pressure row is pinned.
+    ``scale`` multiplies the convection values only (same pattern).
+    """
+    h = 1.0 / m
+    I = sp.identity
+    # u on vertical faces: (m+1) x-positions, m y-positions; index = j*(m+1) + i
+    Au = sp.kron(I(m), _lap1(m + 1, h)) + sp.kron(_lap1(m, h), I(m + 1)) \
+        + convection * scale * sp.kron(I(m), _conv1(m + 1, h))
+    Av = sp.kron(I(m + 1), _lap1(m, h)) + sp.kron(_lap1(m + 1, h), I(m)) \
+        + convection * scale * sp.kron(_conv1(m + 1, h), I(m))
+    Bx = sp.kron(I(m), _diff(m + 1, h))          # m*m x (m+1)*m
+    By = sp.kron(_diff(m + 1, h), I(m))          # m*m x m*(m+1)
+    rng = np.random.default_rng(seed)
+    A = sp.block_diag([Au, Av]).tocsr()
+    A = A + sp.diags(rng.uniform(0.0, 0.1, A.shape[0]))     # keeps values generic
+    B = sp.hstack([Bx, By]).tocsr()
+    K = sp.bmat([[A, B.T], [B, None]], format="csr")
+    n = K.shape[0]
+    nu = (m + 1) * m
+    iu = np.arange(nu)
+    bnd_u = iu[(iu % (m + 1) == 0) | (iu % (m + 1) == m)]
+    iv = np.arange(nu)
+    bnd_v = nu + iv[(iv // m == 0) | (iv // m == m)]
+    rows = np.concatenate([bnd_u, bnd_v] + ([[2 * nu]] if pinned else []))
+    # add an explicit diagonal everywhere (zero on the pressure block), then replace rows
+    K = (K + sp.csr_matrix((np.full(n, 1e-300), (np.arange(n), np.arange(n))),
+                           shape=(n, n))).tocsr()
+    K.sort_indices()
+    K.data[np.abs(K.data) < 1e-200] = 0.0
+    rowid = np.repeat(np.arange(n), np.diff(K.indptr))
+    mask = np.isin(rowid, rows)
+    K.data[mask] = 0.0
+    K.data[mask & (K.indices == rowid)] = 1.0
+    return K
+
+
+@pytest.fixture(scope="module")
+def system():
+    return stokes_mac(24)
+
+
+def _rel(A, x, b):
+    return np.linalg.norm(A @ x - b) / np.linalg.norm(b)
+
+
+def test_generated_system_is_a_saddle_point(system):
+    A = system
+    assert abs(A - A.T).max() > 1e-3                     # non-symmetric values
+    d = A.diagonal()
+    assert np.count_nonzero(d == 0) >= 24 * 24 - 1        # zero pressure diagonal
+    S = sp.csr_matrix((np.ones(A.nnz), A.indices, A.indptr), shape=A.shape)
+    assert (S != S.T).nnz == 0                            # structurally symmetric
+
+
+def test_registry_names_match_case_file_choices():
+    assert tuple(linsolve.linear_solvers.names()) == LINEAR_SOLVERS
+
+
+@pytest.mark.parametrize("ordering", ["auto", "nd", "colamd", "rcm", "natural"])
+def test_superlu_solves_saddle_point(system, ordering):
+    A = system
+    solver = make_solver("superlu", ordering=ordering)
+    lu = solver.factor(A)
+    rng = np.random.default_rng(1)
+    b = rng.standard_normal(A.shape[0])
+    x = lu.solve(b)
+    assert x.shape == b.shape
+    assert _rel(A, x, b) < 1e-9
+    x_ref = sp.linalg.spsolve(A.tocsc(), b)
+    assert np.allclose(x, x_ref, rtol=1e-7, atol=1e-9 * np.abs(x_ref).max())
+    B = rng.standard_normal((A.shape[0], 3))
+    X = lu.solve(B)
+    assert X.shape == B.shape
+    for k in range(3):
+        assert _rel(A, X[:, k], B[:, k]) < 1e-9
+    assert lu.n_solve == 2 and lu.n_factor == 1
+    assert lu.nnz_factor > A.nnz // 2
+    assert lu.factor_seconds > 0 and lu.solve_seconds > 0
+
+
+def test_nd_ordering_is_a_permutation_and_reduces_fill():
+    A = stokes_mac(40)
+    S = linsolve.symmetric_structure(A)
+    perm = nested_dissection(S)
+    n = A.shape[0]
+    assert perm.shape == (n,)
+    assert np.array_equal(np.sort(perm), np.arange(n))
+    fills = {}
+    for ordering in ("nd", "natural"):
+        lu = make_solver("superlu", ordering=ordering).factor(A)
+        fills[ordering] = lu.nnz_factor
+        b = np.ones(n)
+        assert _rel(A, lu.solve(b), b) < 1e-9
+    assert fills["nd"] < 0.6 * fills["natural"]
+
+
+def test_nd_ordering_disconnected_and_tiny_graphs():
+    # two disconnected grids and isolated vertices
+    g = sp.kron(sp.identity(2), sp.diags([1.0, 1.0], [-1, 1], shape=(30, 30))).tocsr()
+    S = sp.block_diag([g, sp.csr_matrix((5, 5))]).tocsr()
+    S = ((S + S.T) != 0).astype(np.int8).tocsr()
+    for leaf in (1, 4, 64):
+        perm = nested_dissection(S, leaf_size=leaf)
+        assert np.array_equal(np.sort(perm), np.arange(S.shape[0]))
+    assert nested_dissection(sp.csr_matrix((0, 0))).shape == (0,)
+    assert np.array_equal(nested_dissection(sp.csr_matrix((1, 1))), [0])
+
+
+def test_pymetis_ordering_is_optional(system, monkeypatch):
+    real_import = builtins.__import__
+
+    def no_pymetis(name, *args, **kwargs):
+        if name == "pymetis":
+            raise ImportError("no pymetis")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pymetis)
+    perm, used = linsolve.fill_reducing_ordering(system, "auto")
+    assert used == "nd"
+    assert np.array_equal(np.sort(perm), np.arange(system.shape[0]))
+    with pytest.raises(LinearSolverError, match="pymetis"):
+        linsolve.fill_reducing_ordering(system, "metis")
+    lu = make_solver("superlu").factor(system)
+    assert lu.ordering == "nd"
+
+
+def test_refactor_same_pattern_new_values_and_ordering_reuse(system):
+    A1 = system
+    A2 = stokes_mac(24, scale=-2.5, seed=7)          # same pattern, other values
+    assert np.array_equal(A1.indices, A2.indices) and np.array_equal(A1.indptr, A2.indptr)
+    assert abs(A1 - A2).max() > 1e-3
+    solver = make_solver("superlu", ordering="nd")
+    lu = solver.factor(A1)
+    assert solver.n_orderings == 1 and lu.ordering_seconds > 0
+    b = np.arange(A1.shape[0], dtype=float)
+    x1 = lu.solve(b)
+    assert _rel(A1, x1, b) < 1e-9
+    lu.refactor(A2)
+    x2 = lu.solve(b)
+    assert _rel(A2, x2, b) < 1e-9
+    assert not np.allclose(x1, x2)
+    assert lu.n_factor == 2 and lu.n_refactor == 1 and lu.n_solve == 2
+    # a fresh factorization on the same pattern reuses the cached ordering
+    lu2 = solver.factor(A2.copy())
+    assert solver.n_orderings == 1 and solver.cache_hits >= 1
+    assert lu2.ordering_seconds == 0.0
+    assert np.allclose(lu2.solve(b), x2, rtol=1e-8, atol=1e-10 * np.abs(x2).max())
+    # a different pattern gets its own ordering
+    A3 = stokes_mac(20)
+    lu.refactor(A3)
+    assert solver.n_orderings == 2
+    b3 = np.ones(A3.shape[0])
+    assert _rel(A3, lu.solve(b3), b3) < 1e-9
+
+
+def test_bad_pivots_fall_back_and_are_remembered(system):
+    # a zero pivoting threshold and no scaling on a tiny-diagonal matrix: the residual
+    # check must catch the instability and refactor with partial pivoting
+    n = 200
+    rng = np.random.default_rng(3)
+    A = sp.random(n, n, density=0.05, random_state=4, format="csr") \
+        + sp.diags(1e-14 * rng.uniform(1, 2, n))
+    A = (A + sp.diags(np.ones(n - 1), 1)).tocsr()   # keep it nonsingular
+    solver = make_solver("superlu", ordering="nd", diag_pivot_thresh=0.0, scale=0)
+    lu = solver.factor(A)
+    b = rng.standard_normal(n)
+    x = lu.solve(b)
+    assert _rel(A, x, b) < 1e-8
+    assert lu.ordering == "colamd" and lu.n_factor == 2
+    lu_again = solver.factor(A)
+    assert lu_again.ordering == "colamd"
+
+
+def test_singular_matrix_raises(system):
+    A = system.tolil()
+    A[5, :] = 0.0
+    A = A.tocsr()
+    A.eliminate_zeros()
+    with pytest.raises(LinearSolverError, match="singular"):
+        lu = make_solver("superlu").factor(A)
+        lu.solve(np.ones(A.shape[0]))
+    # numerically singular: pressure not pinned (constant pressure mode)
+    K = stokes_mac(16, pinned=False)
+    with pytest.raises(LinearSolverError, match="singular"):
+        lu = make_solver("superlu").factor(K)
+        lu.solve(np.random.default_rng(0).standard_normal(K.shape[0]))
+
+
+def test_bad_inputs(system):
+    with pytest.raises(LinearSolverError):
+        make_solver("superlu").factor(sp.csr_matrix((3, 4)))
+    with pytest.raises(LinearSolverError):
+        make_solver("superlu", ordering="amd")
+    lu = make_solver("superlu").factor(system)
+    with pytest.raises(LinearSolverError):
+        lu.solve(np.ones(3))
+    # CSC and integer input are converted
+    lu = make_solver("superlu").factor(sp.identity(5, dtype=int, format="csc"))
+    assert np.allclose(lu.solve(np.arange(5.0)), np.arange(5.0))
+
+
+def test_unknown_name_lists_valid_names():
+    with pytest.raises(UnknownName) as exc:
+        make_solver("superlú")
+    msg = str(exc.value)
+    assert "superlu" in msg and "pardiso" in msg and "did you mean 'superlu'" in msg
+
+
+def test_pardiso_missing_gives_install_hint(monkeypatch):
+    real_import = builtins.__import__
+
+    def no_pypardiso(name, *args, **kwargs):
+        if name.startswith("pypardiso"):
+            raise ImportError("No module named 'pypardiso'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_pypardiso)
+    with pytest.raises(LinearSolverError, match=r"pip install 'almansi\[pardiso\]'"):
+        make_solver("pardiso")
+
+
+def test_pardiso_backend(system):
+    pytest.importorskip("pypardiso")
+    A1 = system
+    A2 = stokes_mac(24, scale=-2.5, seed=7)
+    solver = make_solver("pardiso")
+    lu = solver.factor(A1)
+    b = np.random.default_rng(2).standard_normal(A1.shape[0])
+    assert _rel(A1, lu.solve(b), b) < 1e-9
+    B = np.stack([b, 2 * b], axis=1)
+    X = lu.solve(B)
+    assert X.shape == B.shape and _rel(A1, X[:, 1], B[:, 1]) < 1e-9
+    lu.refactor(A2)
+    assert _rel(A2, lu.solve(b), b) < 1e-9
+    assert lu.n_factor == 2 and lu.n_refactor == 1 and lu.nnz_factor > 0
+    lu2 = solver.factor(A2)
+    assert solver.n_orderings == 1 and lu2.ordering_seconds == 0.0
+    assert _rel(A2, lu2.solve(b), b) < 1e-9
+    K = stokes_mac(16, pinned=False)
+    with pytest.raises(LinearSolverError, match="singular"):
+        solver.factor(K).solve(np.random.default_rng(0).standard_normal(K.shape[0]))
