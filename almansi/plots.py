@@ -1,0 +1,272 @@
+"""PNG figures of a run directory and of single solver states (matplotlib, Agg).
+
+:func:`plot_run` reads ``timeseries.csv`` and ``shapes/shape_NNNNN.csv`` of a run and
+writes into ``<rundir>/plots/``:
+
+``deformation.png``
+    deformation D(t) and orientation phi(t) of every particle (two stacked axes);
+``shapes.png``
+    particle outlines at about six evenly spaced output times, with the least-squares
+    ellipse of the last one dashed (equal aspect);
+``trajectories.png``
+    centre x(t) and y(t) of every particle, only for two or more particles;
+``couette.png``
+    for runs without particles: the L2 error against the start-up Couette solution
+    (log scale) and the kinetic energy against time.
+
+:func:`plot_snapshot` draws the velocity magnitude of one state with pressure contours
+and particle outlines.  Figures are built on :class:`matplotlib.figure.Figure` with the
+Agg canvas, so no display and no pyplot state are involved.
+"""
+from __future__ import annotations
+
+import pathlib
+import re
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.tri import Triangulation
+
+from .rundir import read_timeseries
+from .shape import fit_ellipse
+
+PLOTS = "plots"
+SHAPES = "shapes"
+#: the four straight sub-triangles of a P2 triangle (local node indices)
+P2_SUBTRIANGLES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]], dtype=np.int64)
+
+
+# ---------------------------------------------------------------------- reading
+
+def read_shapes(path) -> tuple[float, dict[int, np.ndarray]]:
+    """Read one ``shape_NNNNN.csv``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    t : float
+        The time on the ``# t = ...`` first line (nan if absent).
+    loops : dict of int to numpy.ndarray
+        Particle index -> surface points ``(n_s, 2)`` in file order.
+    """
+    t = float("nan")
+    rows = []
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            line = line.strip()
+            if not line:
+                continue
+            if line.startswith("#"):
+                m = re.match(r"#\s*t\s*=\s*(\S+)", line)
+                if m:
+                    t = float(m.group(1))
+                continue
+            if line.startswith("particle"):
+                continue
+            k, x, y = line.split(",")
+            rows.append((int(k), float(x), float(y)))
+    a = np.array(rows, dtype=float).reshape(-1, 3)                # (m, 3)
+    loops = {int(k): a[a[:, 0] == k, 1:] for k in np.unique(a[:, 0])}
+    return t, loops
+
+
+def shape_files(rundir) -> list[pathlib.Path]:
+    """The ``shapes/shape_*.csv`` files of a run directory, in output order."""
+    d = pathlib.Path(rundir) / SHAPES
+    return sorted(d.glob("shape_*.csv")) if d.is_dir() else []
+
+
+def particle_count(ts: dict) -> int:
+    """Number of particles in a timeseries (columns ``p{k}_D``)."""
+    n = 0
+    while f"p{n}_D" in ts:
+        n += 1
+    return n
+
+
+def evenly_spaced(n: int, k: int = 6) -> list[int]:
+    """Up to ``k`` evenly spaced indices of ``range(n)``, first and last included."""
+    if n <= 0:
+        return []
+    return sorted(set(np.rint(np.linspace(0, n - 1, min(k, n))).astype(int).tolist()))
+
+
+# ---------------------------------------------------------------------- figures
+
+def _save(fig: Figure, path: pathlib.Path) -> pathlib.Path:
+    FigureCanvasAgg(fig)
+    fig.savefig(path, dpi=120)
+    return path
+
+
+def _closed(p: np.ndarray) -> np.ndarray:
+    """A polygon ``(n, 2)`` with its first point repeated at the end, ``(n + 1, 2)``."""
+    return np.vstack([p, p[:1]])
+
+
+def _ellipse_points(fit, n: int = 200) -> np.ndarray:
+    """Points ``(n, 2)`` on a fitted ellipse."""
+    s = np.linspace(0.0, 2 * np.pi, n)
+    c, sn = np.cos(np.radians(fit.phi)), np.sin(np.radians(fit.phi))
+    x, y = fit.a * np.cos(s), fit.b * np.sin(s)
+    return np.stack([fit.center[0] + c * x - sn * y, fit.center[1] + sn * x + c * y], axis=1)
+
+
+def _deformation(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
+    fig = Figure(figsize=(7, 6))
+    ax_d, ax_p = fig.subplots(2, 1, sharex=True)
+    t = ts["time"]
+    for k in range(n_p):
+        ax_d.plot(t, ts[f"p{k}_D"], label=f"particle {k}")
+        ax_p.plot(t, ts[f"p{k}_phi"], label=f"particle {k}")
+    ax_d.set_ylabel("D = (a - b) / (a + b)")
+    ax_p.set_ylabel("phi [deg]")
+    ax_p.set_xlabel("t")
+    for ax in (ax_d, ax_p):
+        ax.grid(True, alpha=0.3)
+    ax_d.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _shapes(files: list[pathlib.Path], out: pathlib.Path) -> pathlib.Path:
+    fig = Figure(figsize=(7, 6))
+    ax = fig.subplots()
+    picks = evenly_spaced(len(files))
+    cmap = colormaps["viridis"]
+    last = None
+    for j, i in enumerate(picks):
+        t, loops = read_shapes(files[i])
+        color = cmap(j / max(1, len(picks) - 1))
+        for n, (k, p) in enumerate(sorted(loops.items())):
+            q = _closed(p)
+            ax.plot(q[:, 0], q[:, 1], color=color, lw=1.2,
+                    label=f"t = {t:.4g}" if n == 0 else None)
+        last = loops
+    for n, (k, p) in enumerate(sorted((last or {}).items())):
+        if p.shape[0] >= 5:
+            e = _ellipse_points(fit_ellipse(p))
+            ax.plot(e[:, 0], e[:, 1], "k--", lw=1.0,
+                    label="fitted ellipse (last)" if n == 0 else None)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _trajectories(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
+    fig = Figure(figsize=(7, 6))
+    ax_x, ax_y = fig.subplots(2, 1, sharex=True)
+    t = ts["time"]
+    for k in range(n_p):
+        ax_x.plot(t, ts[f"p{k}_x"], label=f"particle {k}")
+        ax_y.plot(t, ts[f"p{k}_y"], label=f"particle {k}")
+    ax_x.set_ylabel("x")
+    ax_y.set_ylabel("y")
+    ax_y.set_xlabel("t")
+    for ax in (ax_x, ax_y):
+        ax.grid(True, alpha=0.3)
+    ax_x.legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def _couette(ts: dict, out: pathlib.Path) -> pathlib.Path:
+    fig = Figure(figsize=(7, 6))
+    ax_e, ax_k = fig.subplots(2, 1, sharex=True)
+    t = ts["time"]
+    if "couette_error_l2" in ts:
+        err = np.asarray(ts["couette_error_l2"], float)
+        pos = err > 0
+        ax_e.semilogy(t[pos], err[pos], marker=".")
+    ax_e.set_ylabel("L2 error vs Couette start-up")
+    if "kinetic_energy" in ts:
+        ax_k.plot(t, ts["kinetic_energy"], marker=".")
+    ax_k.set_ylabel("kinetic energy")
+    ax_k.set_xlabel("t")
+    for ax in (ax_e, ax_k):
+        ax.grid(True, alpha=0.3, which="both")
+    fig.tight_layout()
+    return _save(fig, out)
+
+
+def plot_run(rundir_path) -> list[pathlib.Path]:
+    """Write the PNG figures of a run directory into ``<rundir>/plots/``.
+
+    Parameters
+    ----------
+    rundir_path : str or os.PathLike
+        The run directory (with ``timeseries.csv`` and, for particles, ``shapes/``).
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written, in the order deformation, shapes, trajectories, couette
+        (those that apply).
+    """
+    rd = pathlib.Path(rundir_path)
+    ts = read_timeseries(rd)
+    n_p = particle_count(ts)
+    out = rd / PLOTS
+    out.mkdir(exist_ok=True)
+    written = []
+    if n_p:
+        written.append(_deformation(ts, n_p, out / "deformation.png"))
+        files = shape_files(rd)
+        if files:
+            written.append(_shapes(files, out / "shapes.png"))
+        if n_p >= 2:
+            written.append(_trajectories(ts, n_p, out / "trajectories.png"))
+    else:
+        written.append(_couette(ts, out / "couette.png"))
+    return written
+
+
+def plot_snapshot(path, stepper, state) -> pathlib.Path:
+    """Velocity magnitude with pressure contours and particle outlines of one state.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The PNG to write.
+    stepper : almansi.stepper.Stepper
+    state : almansi.stepper.State
+
+    Returns
+    -------
+    pathlib.Path
+    """
+    from .vtk import fields_for_output
+
+    path = pathlib.Path(path)
+    mesh = stepper.mesh_at(state)
+    out, pd, _ = fields_for_output(stepper, state)
+    sub = out.cells[:, P2_SUBTRIANGLES].reshape(-1, 3)             # (4 n_t, 3)
+    tri = Triangulation(out.nodes[:, 0], out.nodes[:, 1], sub)
+    speed = np.linalg.norm(pd["velocity"][:, :2], axis=1)          # (n,)
+    fig = Figure(figsize=(9, 9 * mesh.H / mesh.L * 0.8 + 1.5))
+    ax = fig.subplots()
+    pc = ax.tripcolor(tri, speed, shading="gouraud", cmap="viridis")
+    fig.colorbar(pc, ax=ax, label="|u|", shrink=0.8)
+    p = pd["pressure"]
+    if np.ptp(p) > 0:
+        ax.tricontour(tri, p, levels=12, colors="w", linewidths=0.6)
+    for s in mesh.surfaces:
+        q = _closed(mesh.vertices[s])
+        ax.plot(q[:, 0], q[:, 1], "r-", lw=1.2)
+    ax.set_aspect("equal")
+    ax.set_xlim(mesh.x0, mesh.x0 + mesh.L)
+    ax.set_ylim(0.0, mesh.H)
+    ax.set_xlabel("x")
+    ax.set_ylabel("y")
+    ax.set_title(f"t = {state.t:.4g}: |u| (colour), pressure (white contours)")
+    fig.tight_layout()
+    return _save(fig, path)
