@@ -23,10 +23,15 @@ from .kernels.solid import assemble_solid
 from .mesh import Mesh
 from .newton import NewtonSolver
 from .pattern import build_pattern
-from .quadrature import BARY5, W5
+from .quadrature import BARY5, W5, triangle_rule
 
 _PHI5 = p2_values(BARY5)       # (7, 6)
 _DPHI5 = p2_dbary(BARY5)       # (7, 6, 3)
+# Without inertia and body force every fluid integrand is at most quadratic on a
+# straight triangle (grad P2 . grad P2, P1 div P2), and the 3-point rule is exact.
+_BARY2, _W2 = triangle_rule(2)
+_RULE2 = (_BARY2, _W2, p2_values(_BARY2), p2_dbary(_BARY2))
+_RULE5 = (BARY5, W5, _PHI5, _DPHI5)
 
 
 @dataclass(frozen=True, eq=False)
@@ -125,6 +130,7 @@ class FlowProblem:
             self._solid_tris = np.ascontiguousarray(mesh.triangles[self.stress.tris])
         self.pattern = build_pattern(self.n, blocks)
         self.mu = visc[mesh.region]                                     # (n_t,)
+        self._fluid_rule = _RULE2 if (self.Re == 0 and force is None) else _RULE5
         self.wall_velocity = wall_velocity
         self.force = force
         # Dirichlet rows: both components on both walls, and one pinned fluid pressure
@@ -181,8 +187,9 @@ class FlowProblem:
         jac = bool(jacobian)
         R = np.zeros(self.n)
         fq = self.force_at_quadrature(t) if force_q is None else force_q
+        rule = self._fluid_rule if not inertia else _RULE5
         assemble_flow(verts, m.triangles, self.dofs.edofs, self.mu, U, hist, wm,
-                      fq, self.Re, float(a0), bool(inertia), BARY5, W5, _PHI5, _DPHI5,
+                      fq, self.Re, float(a0), bool(inertia), *rule,
                       self.pattern.maps[0], data, R, jac)
         if self.solid is not None:
             assemble_solid(verts, self._solid_tris, self.stress.sdofs, self._ca,

@@ -62,27 +62,75 @@ def _locate(indptr, indices, rows, cols, out):
                 out[e, i, j] = lo
 
 
-def build_pattern(n: int, blocks, extra_diagonal: bool = True) -> Pattern:
-    """Union CSR pattern of ``blocks = [(rows, cols), ...]`` and one scatter map each."""
-    keys = []
-    for rows, cols in blocks:
-        r = np.repeat(rows[:, :, None], cols.shape[1], axis=2)
-        c = np.repeat(cols[:, None, :], rows.shape[1], axis=1)
-        ok = (r >= 0) & (c >= 0)
-        keys.append(r[ok].astype(np.int64) * n + c[ok])
-    if extra_diagonal:
-        keys.append(np.arange(n, dtype=np.int64) * (n + 1))
-    key = np.unique(np.concatenate(keys))
-    row = key // n
-    indices = (key % n).astype(np.int32)
+@njit(cache=True)
+def _row_columns(n, rows, cols):
+    """CSR structure of the union of element blocks.
+
+    rows (n_e, a), cols (n_e, b) int64, -1 padded -> (indptr (n + 1,), indices (nnz,))
+    with sorted, unique columns in each row and the diagonal always present."""
+    n_e, a = rows.shape
+    b = cols.shape[1]
+    # elements touching each row
+    count = np.zeros(n + 1, dtype=np.int64)
+    for e in range(n_e):
+        for i in range(a):
+            r = rows[e, i]
+            if r >= 0:
+                count[r + 1] += 1
+    start = np.cumsum(count)
+    fill = start[:-1].copy()
+    elem = np.empty(start[-1], dtype=np.int64)
+    for e in range(n_e):
+        for i in range(a):
+            r = rows[e, i]
+            if r >= 0:
+                elem[fill[r]] = e
+                fill[r] += 1
+    marker = np.full(n, -1, dtype=np.int64)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(indptr, row + 1, 1)
-    indptr = np.cumsum(indptr).astype(np.int32)
+    buf = np.empty(start[-1] * b + n, dtype=np.int64)   # upper bound, trimmed below
+    nnz = 0
+    for r in range(n):
+        row0 = nnz
+        marker[r] = r
+        buf[nnz] = r
+        nnz += 1
+        for k in range(start[r], start[r + 1]):
+            e = elem[k]
+            for j in range(b):
+                c = cols[e, j]
+                if c >= 0 and marker[c] != r:
+                    marker[c] = r
+                    buf[nnz] = c
+                    nnz += 1
+        buf[row0:nnz] = np.sort(buf[row0:nnz])
+        indptr[r + 1] = nnz
+    return indptr, buf[:nnz].copy()
+
+
+def _padded(a: np.ndarray, width: int) -> np.ndarray:
+    out = np.full((a.shape[0], width), -1, dtype=np.int64)
+    out[:, :a.shape[1]] = a
+    return out
+
+
+def build_pattern(n: int, blocks) -> Pattern:
+    """Union CSR pattern of ``blocks = [(rows, cols), ...]`` (diagonal always included)
+    and one scatter map per block."""
+    wa = max(r.shape[1] for r, _ in blocks)
+    wb = max(c.shape[1] for _, c in blocks)
+    rows = np.vstack([_padded(r, wa) for r, _ in blocks])
+    cols = np.vstack([_padded(c, wb) for _, c in blocks])
+    indptr, indices = _row_columns(n, rows, cols)
+    if indices.size >= 2 ** 31:
+        raise ValueError("sparsity pattern too large for 32-bit indices")
+    indptr = indptr.astype(np.int32)
+    indices = indices.astype(np.int32)
     maps = []
-    for rows, cols in blocks:
-        out = np.empty((rows.shape[0], rows.shape[1], cols.shape[1]), dtype=np.int32)
-        _locate(indptr, indices, np.ascontiguousarray(rows, dtype=np.int64),
-                np.ascontiguousarray(cols, dtype=np.int64), out)
+    for r, c in blocks:
+        out = np.empty((r.shape[0], r.shape[1], c.shape[1]), dtype=np.int32)
+        _locate(indptr, indices, np.ascontiguousarray(r, dtype=np.int64),
+                np.ascontiguousarray(c, dtype=np.int64), out)
         maps.append(out)
     diag_rows = np.arange(n, dtype=np.int64)[:, None]
     diag = np.empty((n, 1, 1), dtype=np.int32)

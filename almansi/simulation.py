@@ -102,15 +102,28 @@ class Simulation:
             slots.append(np.arange(prob.stress.offset, prob.stress.offset + prob.stress.n))
         return slots
 
+    def _extrapolation_weights(self, t: float):
+        """Lagrange weights of the last three levels for extrapolating to ``t``."""
+        s0, s1, s2 = self.history[-1], self.history[-2], self.history[-3]
+        t0, t1, t2 = s0.t, s1.t, s2.t
+        return ((t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2)),
+                (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2)),
+                (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1)))
+
+    def _guess(self, dt: float):
+        """Quadratic extrapolation of the unknowns to the new time (None if too few levels)."""
+        if len(self.history) < 3:
+            return None
+        w0, w1, w2 = self._extrapolation_weights(self.state.t + dt)
+        h = self.history
+        return w0 * h[-1].U + w1 * h[-2].U + w2 * h[-3].U
+
     def _error(self, new) -> float | None:
         """Scaled local error estimate of the step that produced ``new`` (<= 1 is good)."""
         if len(self.history) < 3 or self.case.time.scheme != "bdf2":
             return None
         s0, s1, s2 = self.history[-1], self.history[-2], self.history[-3]
-        t, t0, t1, t2 = new.t, s0.t, s1.t, s2.t
-        w0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
-        w1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
-        w2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+        w0, w1, w2 = self._extrapolation_weights(new.t)
         tol = self.case.time.tol
         err = 0.0
         for sl in self._err_slots:
@@ -133,7 +146,7 @@ class Simulation:
             n_left = math.ceil(left / self.dt - 1e-9)
             dt = left / n_left
             try:
-                new, info = self.stepper.step(self.state, dt)
+                new, info = self.stepper.step(self.state, dt, self._guess(dt))
             except StepRejected as exc:
                 self._reject(0.5 * dt, exc)
                 continue

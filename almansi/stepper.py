@@ -76,15 +76,21 @@ class Stepper:
         return Wm
 
     # ------------------------------------------------------------------ the step
-    def step(self, state: State, dt: float) -> tuple[State, StepInfo]:
+    def step(self, state: State, dt: float, guess: np.ndarray | None = None
+             ) -> tuple[State, StepInfo]:
+        """Step ``state`` by ``dt``; ``guess`` is the first Newton iterate (default: the
+        linear extrapolation of the last two levels)."""
         prob = self.problem
         a0, a1, a2 = self.coeffs(dt, state.dt_prev)
         U_prev = state.U if state.U_prev is None else state.U_prev
         hist = a1 * state.U + a2 * U_prev
         t_new = state.t + dt
-        U = state.U.copy()
-        if state.U_prev is not None:         # linear extrapolation as the first guess
-            U += (dt / state.dt_prev) * (state.U - state.U_prev)
+        if guess is not None:
+            U = guess.copy()
+        else:
+            U = state.U.copy()
+            if state.U_prev is not None:     # linear extrapolation as the first guess
+                U += (dt / state.dt_prev) * (state.U - state.U_prev)
         prob.impose(U, t_new)
         f0 = self.newton.total_factorizations
         topo = prob.mesh

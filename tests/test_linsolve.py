@@ -183,7 +183,7 @@ def test_refactor_same_pattern_new_values_and_ordering_reuse(system):
     assert _rel(A3, lu.solve(b3), b3) < 1e-9
 
 
-def test_bad_pivots_fall_back_and_are_remembered(system):
+def test_bad_pivots_fall_back_and_are_remembered():
     # a zero pivoting threshold and no scaling on a tiny-diagonal matrix: the residual
     # check must catch the instability and refactor with partial pivoting
     n = 200

@@ -116,11 +116,15 @@ def main(argv=None):
     (cold_call, cold_total), (warm_call, warm_total) = jit_times()
     print(f"JIT: first call with an empty cache {cold_call:.2f} s (process {cold_total:.2f} s); "
           f"with the cache warm {warm_call:.3f} s (process {warm_total:.2f} s)")
-    from almansi.linsolve import available_solvers, make_solver
+    from almansi.linsolve import LinearSolverError, linear_solvers, make_solver
     A, R = prob.assemble(U, 0.0)
     b = np.random.default_rng(0).standard_normal(A.shape[0])
-    for name in available_solvers():
-        solver = make_solver(name)
+    for name in linear_solvers.names():
+        try:
+            solver = make_solver(name)
+        except LinearSolverError as exc:
+            print(f"linear solver {name:8s}: not installed ({exc})")
+            continue
         ts_f, ts_s = [], []
         for _ in range(3):
             t = time.perf_counter()
