@@ -111,12 +111,14 @@ class Simulation:
                 (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1)))
 
     def _guess(self, dt: float):
-        """Quadratic extrapolation of the unknowns to the new time (None if too few levels)."""
+        """Quadratic extrapolation of the unknowns and the vertices to the new time
+        (None, None with fewer than three levels)."""
         if len(self.history) < 3:
-            return None
+            return None, None
         w0, w1, w2 = self._extrapolation_weights(self.state.t + dt)
         h = self.history
-        return w0 * h[-1].U + w1 * h[-2].U + w2 * h[-3].U
+        return (w0 * h[-1].U + w1 * h[-2].U + w2 * h[-3].U,
+                w0 * h[-1].X + w1 * h[-2].X + w2 * h[-3].X)
 
     def _error(self, new) -> float | None:
         """Scaled local error estimate of the step that produced ``new`` (<= 1 is good)."""
@@ -146,7 +148,7 @@ class Simulation:
             n_left = math.ceil(left / self.dt - 1e-9)
             dt = left / n_left
             try:
-                new, info = self.stepper.step(self.state, dt, self._guess(dt))
+                new, info = self.stepper.step(self.state, dt, *self._guess(dt))
             except StepRejected as exc:
                 self._reject(0.5 * dt, exc)
                 continue

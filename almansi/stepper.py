@@ -6,9 +6,20 @@ t^{n+1} whose vertices satisfy
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1}(v^{n+1}, x^{n+1})
 
-(:mod:`almansi.ale`).  The mesh position is updated inside the Newton iteration from
-the latest iterate (a fixed point folded into modified Newton), so the step is fully
-implicit: the surface moves with the normal velocity of the material at t^{n+1}.
+(:mod:`almansi.ale`).  Two treatments of the geometry:
+
+``predicted`` (default)
+    the flow is solved on vertices extrapolated from the previous levels (second order,
+    so the geometry error is O(dt^3) per step), with the mesh velocity the scheme gives
+    for those positions; then the vertices are set from the converged velocity by the
+    relation above.  Newton sees a fixed geometry and converges at its own rate.
+``implicit``
+    the vertices are updated inside the Newton iteration from the latest iterate (a
+    fixed point folded into modified Newton), so the whole step is implicit; slower,
+    since the Jacobian does not know the shape sensitivity.
+
+In both, the surface at t^{n+1} moves with the normal velocity of the material at
+t^{n+1}, which conserves the particle's area.
 A step whose Newton iteration fails or whose mesh inverts raises :class:`StepRejected`
 and leaves the state untouched, so the caller can retry it smaller.
 """
@@ -23,6 +34,10 @@ from .flow import FlowProblem
 from .mesh import signed_areas
 from .newton import NewtonFailure, NewtonSolver
 from .timeschemes import scheme
+
+
+#: How a step treats the mesh position at t^{n+1}.
+GEOMETRY_MODES = ("predicted", "implicit")
 
 
 class StepRejected(RuntimeError):
@@ -50,7 +65,12 @@ class StepInfo:
 class Stepper:
     """Takes implicit steps of ``problem``; moves the mesh when it has particles."""
 
-    def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2"):
+    def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2",
+                 geometry: str = "predicted", refactor_every: int = 10):
+        if geometry not in GEOMETRY_MODES:
+            raise ValueError(f"unknown geometry mode '{geometry}' (valid: {', '.join(GEOMETRY_MODES)})")
+        self.geometry = geometry
+        self.refactor_every = refactor_every
         self.problem = problem
         self.newton = newton
         self.coeffs = scheme(scheme_name)
@@ -76,49 +96,55 @@ class Stepper:
         return Wm
 
     # ------------------------------------------------------------------ the step
-    def step(self, state: State, dt: float, guess: np.ndarray | None = None
-             ) -> tuple[State, StepInfo]:
-        """Step ``state`` by ``dt``; ``guess`` is the first Newton iterate (default: the
-        linear extrapolation of the last two levels)."""
+    def step(self, state: State, dt: float, guess: np.ndarray | None = None,
+             X_guess: np.ndarray | None = None) -> tuple[State, StepInfo]:
+        """Step ``state`` by ``dt``.
+
+        ``guess`` is the first Newton iterate and ``X_guess`` the predicted vertex
+        positions (default for both: linear extrapolation of the last two levels).
+        """
         prob = self.problem
         a0, a1, a2 = self.coeffs(dt, state.dt_prev)
         U_prev = state.U if state.U_prev is None else state.U_prev
         hist = a1 * state.U + a2 * U_prev
         t_new = state.t + dt
-        if guess is not None:
-            U = guess.copy()
-        else:
-            U = state.U.copy()
-            if state.U_prev is not None:     # linear extrapolation as the first guess
-                U += (dt / state.dt_prev) * (state.U - state.U_prev)
+        U = self._extrapolate(state, dt, state.U, state.U_prev) if guess is None else guess.copy()
         prob.impose(U, t_new)
         f0 = self.newton.total_factorizations
         topo = prob.mesh
         if not self.moving:
             assemble = lambda V, jac=True: prob.assemble(V, t_new, a0, hist, jacobian=jac)
-            X_new = state.X
         else:
             Xn = state.X
             Xp = Xn if state.X_prev is None else state.X_prev
-            self.motion.refactor(topo.with_vertices(Xn))
-            geo = {"X": Xn}
+            if state.step % self.refactor_every == 0 or self.motion._lu is None:
+                self.motion.refactor(topo.with_vertices(Xn))
 
             def positions(V, X):
+                """Vertices at t_new from the scheme and v_m(V) evaluated on geometry X."""
                 w = self.motion.velocity(topo.with_vertices(X), self.nodal_velocity(V))
                 return (w - a1 * Xn - a2 * Xp) / a0, w
 
-            geo["X"], _ = positions(U, Xn)
+            if self.geometry == "implicit":
+                geo = {"X": positions(U, Xn)[0]}
 
-            def assemble(V, jac=True):
-                X, w = positions(V, geo["X"])
-                geo["X"] = X
-                return prob.assemble(V, t_new, a0, hist, self._mesh_velocity_vector(w, topo),
-                                     vertices=X, jacobian=jac)
-
+                def assemble(V, jac=True):
+                    X, w = positions(V, geo["X"])
+                    geo["X"] = X
+                    return prob.assemble(V, t_new, a0, hist, self._mesh_velocity_vector(w, topo),
+                                         vertices=X, jacobian=jac)
+            else:
+                X_pred = (self._extrapolate(state, dt, state.X, state.X_prev)
+                          if X_guess is None else X_guess)
+                geo = {"X": X_pred}
+                Wm = self._mesh_velocity_vector(a0 * X_pred + a1 * Xn + a2 * Xp, topo)
+                assemble = lambda V, jac=True: prob.assemble(V, t_new, a0, hist, Wm,
+                                                             vertices=X_pred, jacobian=jac)
         try:
             stats = self.newton.solve(assemble, U, id(prob.pattern))
         except NewtonFailure as exc:
             raise StepRejected(f"Newton failed at t = {t_new:.6g} (dt = {dt:.3g}): {exc}") from exc
+        X_new = state.X
         if self.moving:
             X_new, _ = positions(U, geo["X"])
             if np.any(signed_areas(X_new, topo.triangles) <= 0):
@@ -126,6 +152,12 @@ class Stepper:
         new = State(t=t_new, step=state.step + 1, U=U, X=X_new, U_prev=state.U,
                     X_prev=state.X, dt_prev=dt)
         return new, StepInfo(dt, stats.iterations, self.newton.total_factorizations - f0)
+
+    @staticmethod
+    def _extrapolate(state: State, dt: float, now: np.ndarray, prev: np.ndarray | None):
+        if prev is None:
+            return now.copy()
+        return now + (dt / state.dt_prev) * (now - prev)
 
     def mesh_at(self, state: State):
         """The mesh at a state's time."""
