@@ -9,7 +9,9 @@ with v_m = 0 on the walls and on the periodic sides, and on every particle surfa
     v_m = V + ((v - V) . n) n,     V = (1/|Omega_k|) int_{Omega_k} v dA,
 
 so the mesh follows the surface normally and translates with the particle but does not
-rotate with the tank-treading material.  Edges stay straight: a midpoint moves with the
+rotate with the tank-treading material.  A tangential velocity with zero mean relaxes
+the surface nodes towards equal arc-length spacing (``relax_time``; 0 turns it off), so
+the tips of an elongated particle keep their resolution.  Edges stay straight: a midpoint moves with the
 mean of its two vertices.  Positions follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
@@ -61,8 +63,9 @@ def surface_flux(mesh: Mesh, k: int, vel_nodes: np.ndarray) -> float:
 class MeshMotion:
     """Mesh-velocity solver on one mesh topology (factor once per geometry update)."""
 
-    def __init__(self, mesh: Mesh):
+    def __init__(self, mesh: Mesh, relax_time: float = 0.25):
         self.topology = mesh
+        self.relax_time = relax_time
         n_v = mesh.vertices.shape[0]
         x = mesh.vertices[:, 0]
         tol = 1e-9 * max(mesh.L, mesh.H)
@@ -112,8 +115,25 @@ class MeshMotion:
             un = np.sum((vel_nodes[s] - V[k]) * n, 1)
             flux = surface_flux(mesh, k, vel_nodes)
             un += (flux - np.sum(half_chord * un)) / np.sum(half_chord)
-            out.append(V[k] + un[:, None] * n)
+            w = V[k] + un[:, None] * n
+            if self.relax_time > 0:
+                w += self._spacing_velocity(P, n)
+            out.append(w)
         return np.vstack(out) if out else np.zeros((0, 2))
+
+    def _spacing_velocity(self, P: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """Tangential velocity that relaxes the surface nodes towards equal arc-length
+        spacing over ``relax_time`` with no net rotation of the node set.  Tangential
+        motion leaves the shape and (to first order) the polygon area unchanged; it only
+        keeps the surface resolution from collecting on the flanks while the tips of an
+        elongated particle empty."""
+        seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg[:-1])])
+        target = np.arange(P.shape[0]) * (seg.sum() / P.shape[0])
+        off = s - target
+        off -= off.mean()
+        tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
+        return -(off / self.relax_time)[:, None] * tangent
 
     def velocity(self, mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
         """Mesh velocity at every vertex, ``(n_v, 2)``; ``vel_nodes (n_n, 2)``."""

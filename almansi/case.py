@@ -29,7 +29,7 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .registry import CONSTITUTIVE_LAWS, LINEAR_SOLVERS, TIME_SCHEMES, UnknownName
+from .registry import CONSTITUTIVE_LAWS, GEOMETRY_MODES, LINEAR_SOLVERS, TIME_SCHEMES, UnknownName
 
 #: File name looked for when a case path is a directory.
 CASE_FILE = "case.toml"
@@ -79,12 +79,15 @@ class ParticleConfig:
 
 @dataclass(frozen=True)
 class MeshConfig:
-    """``[mesh]``: surface resolution and element sizes; ``wall_size`` None lets the mesher choose."""
+    """``[mesh]``: surface resolution and element sizes; ``wall_size`` None lets the mesher
+    choose; ``surface_relax`` is the time over which surface nodes slide back to equal
+    spacing (0: they only move normally)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
     grading: float = field(default=0.25, metadata=_rule(gt=0.0))
     wall_size: float | None = field(default=None, metadata=_rule(gt=0.0))
+    surface_relax: float = field(default=0.25, metadata=_rule(ge=0.0))
 
 
 @dataclass(frozen=True)
@@ -104,10 +107,14 @@ class TimeConfig:
 
 @dataclass(frozen=True)
 class OutputConfig:
-    """``[output]``: run directory (relative to the case file's folder) and output interval."""
+    """``[output]``: run directory (relative to the case file's folder), output interval
+    of the time series and shapes, interval of the ParaView fields (0: none), and whether
+    to draw the plots at the end."""
 
     directory: str = field(default="run", metadata=_rule(nonempty=True))
     interval: float = field(default=0.5, metadata=_rule(gt=0.0))
+    fields_interval: float = field(default=2.0, metadata=_rule(ge=0.0))
+    plots: bool = True
 
 
 @dataclass(frozen=True)
@@ -118,6 +125,9 @@ class SolverConfig:
                         metadata=_rule(choices=("linear solver", LINEAR_SOLVERS)))
     newton_tol: float = field(default=1e-6, metadata=_rule(gt=0.0))
     newton_max_iter: int = field(default=12, metadata=_rule(ge=1))
+    supg: float = field(default=0.0, metadata=_rule(ge=0.0))
+    geometry: str = field(default="predicted",
+                          metadata=_rule(choices=("geometry mode", GEOMETRY_MODES)))
 
 
 @dataclass(frozen=True)

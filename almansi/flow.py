@@ -94,6 +94,7 @@ class Solid:
     ca: tuple               # per particle
     lower: float = 1.0      # law weights, see almansi.constitutive
     upper: float = 0.0
+    supg: float = 0.0       # SUPG coefficient of the stress transport (0: Galerkin)
 
 
 class FlowProblem:
@@ -194,7 +195,8 @@ class FlowProblem:
         if self.solid is not None:
             assemble_solid(verts, self._solid_tris, self.stress.sdofs, self._ca,
                            self.solid.lower, self.solid.upper, U, hist, wm, float(a0),
-                           W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac)
+                           W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac,
+                           float(self.solid.supg))
         R[self.dirichlet_rows] = U[self.dirichlet_rows] - self.dirichlet_values(t)
         if not jacobian:
             return None, R

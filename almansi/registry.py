@@ -57,3 +57,4 @@ class Registry:
 CONSTITUTIVE_LAWS = ("almansi", "neo_hookean")
 TIME_SCHEMES = ("bdf2", "bdf1")
 LINEAR_SOLVERS = ("superlu", "pardiso")
+GEOMETRY_MODES = ("predicted", "implicit")

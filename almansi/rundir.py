@@ -34,7 +34,7 @@ TIMESERIES = "timeseries.csv"
 SUMMARY = "summary.json"
 #: Names that ``force`` may remove from an existing run directory.  Anything else in
 #: the directory is left alone.
-KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "snapshots", "fields", "figures")
+KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "shapes", "fields", "plots", "run.pvd")
 
 
 class RunDirError(CaseError):

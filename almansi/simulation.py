@@ -11,7 +11,9 @@ is rejected and retried smaller; below ``time.dt_min`` the run stops with
 :class:`SolverFailure`.  Steps are shortened to land exactly on every output time.
 
 Outputs (the run directory contract): ``case.resolved.toml``, ``timeseries.csv`` (one
-row per output time), ``shapes/`` (surface nodes per output time) and ``summary.json``.
+row per output time), ``shapes/`` (surface nodes per output time), ``fields/*.vtu`` with
+the ``run.pvd`` collection for ParaView (every ``output.fields_interval``), ``plots/``
+and ``summary.json``.
 """
 from __future__ import annotations
 
@@ -59,7 +61,7 @@ def build_problem(case: Case) -> FlowProblem:
     if case.particles:
         lw = law(case.flow.law)
         solid = Solid(ca=tuple(case.particle_ca(i) for i in range(len(case.particles))),
-                      lower=lw.lower, upper=lw.upper)
+                      lower=lw.lower, upper=lw.upper, supg=case.solver.supg)
     return FlowProblem(mesh, case.flow.Re, wall_velocity=wall, solid=solid)
 
 
@@ -80,7 +82,9 @@ class Simulation:
         self.problem = build_problem(case)
         self.newton = NewtonSolver(make_solver(case.solver.linear), tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
-        self.stepper = Stepper(self.problem, self.newton, case.time.scheme)
+        self.stepper = Stepper(self.problem, self.newton, case.time.scheme,
+                               geometry=case.solver.geometry,
+                               surface_relax=case.mesh.surface_relax)
         self.state = self.stepper.initial_state()
         mesh = self.problem.mesh
         self.areas0 = [polygon_area_centroid(mesh.vertices[s])[0] for s in mesh.surfaces]
@@ -220,6 +224,24 @@ def _write_shapes(rundir, index: int, sim: Simulation) -> None:
         f"# t = {sim.state.t:.17g}\nparticle,x,y\n" + "\n".join(rows) + "\n")
 
 
+def _fields_due(case: Case, t: float) -> bool:
+    fi = case.output.fields_interval
+    if fi <= 0:
+        return False
+    k = round(t / fi)
+    return abs(t - k * fi) < 1e-9 * max(1.0, t) or abs(t - case.time.t_end) < 1e-12
+
+
+def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
+    from .vtk import fields_for_output, write_vtu
+    d = rundir.path / "fields"
+    d.mkdir(exist_ok=True)
+    mesh, pdata, cdata = fields_for_output(sim.stepper, sim.state)
+    name = f"fields_{index:05d}.vtu"
+    write_vtu(d / name, mesh, pdata, cdata, time=sim.state.t)
+    pvd.add(sim.state.t, d / name)
+
+
 def run(case: Case, rundir, quiet: bool = False) -> dict:
     """Run a case into ``rundir`` (a :class:`~almansi.rundir.RunDirectory`); return the summary."""
     wall0 = _time.perf_counter()
@@ -232,6 +254,12 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     outputs = set(event_times(case).tolist())
     max_area_err = 0.0
     status, message = "completed", ""
+    from .vtk import PvdCollection
+    pvd = PvdCollection(rundir.path / "run.pvd")
+    n_fields = 0
+    if case.output.fields_interval > 0:
+        _write_fields(rundir, sim, pvd, 0)
+        n_fields = 1
     with rundir.timeseries(sim.columns()) as ts:
         index = 0
         try:
@@ -245,6 +273,9 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                 ts.append(row)
                 _write_shapes(rundir, index, sim)
                 index += 1
+                if _fields_due(case, sim.state.t):
+                    _write_fields(rundir, sim, pvd, n_fields)
+                    n_fields += 1
                 for k in range(len(case.particles)):
                     max_area_err = max(max_area_err, abs(row[f"p{k}_area_error"]))
                 if not quiet:
@@ -271,6 +302,10 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     if not case.particles:
         summary["couette_error_l2"] = final["couette_error_l2"]
     rundir.write_summary(summary)
+    if case.output.plots:
+        from .plots import plot_run, plot_snapshot
+        plot_run(rundir.path)
+        plot_snapshot(rundir.path / "plots" / "snapshot.png", sim.stepper, sim.state)
     if status == "failed":
         raise SolverFailure(message)
     return summary

@@ -33,11 +33,10 @@ from .ale import MeshMotion, node_velocity
 from .flow import FlowProblem
 from .mesh import signed_areas
 from .newton import NewtonFailure, NewtonSolver
+from .registry import GEOMETRY_MODES
 from .timeschemes import scheme
 
 
-#: How a step treats the mesh position at t^{n+1}.
-GEOMETRY_MODES = ("predicted", "implicit")
 
 
 class StepRejected(RuntimeError):
@@ -66,7 +65,8 @@ class Stepper:
     """Takes implicit steps of ``problem``; moves the mesh when it has particles."""
 
     def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2",
-                 geometry: str = "predicted", refactor_every: int = 10):
+                 geometry: str = "predicted", refactor_every: int = 10,
+                 surface_relax: float = 0.25):
         if geometry not in GEOMETRY_MODES:
             raise ValueError(f"unknown geometry mode '{geometry}' (valid: {', '.join(GEOMETRY_MODES)})")
         self.geometry = geometry
@@ -75,13 +75,16 @@ class Stepper:
         self.newton = newton
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
-        self.motion = MeshMotion(problem.mesh) if self.moving else None
+        self.motion = MeshMotion(problem.mesh, surface_relax) if self.moving else None
         m = problem.mesh
         self._vel_slots = (m.vel_dof, m.n_vel + m.vel_dof)
 
     def initial_state(self) -> State:
-        return State(t=0.0, step=0, U=np.zeros(self.problem.n),
-                     X=self.problem.mesh.vertices.copy())
+        """At rest, with the walls already moving (started impulsively at t = 0), so that
+        the first levels of the history are consistent with the boundary data."""
+        U = np.zeros(self.problem.n)
+        self.problem.impose(U, 0.0)
+        return State(t=0.0, step=0, U=U, X=self.problem.mesh.vertices.copy())
 
     # ------------------------------------------------------------------ helpers
     def nodal_velocity(self, U: np.ndarray) -> np.ndarray:

@@ -53,7 +53,7 @@ def _shear_run(mesh, name, n_steps, t_end=1.0, scheme_name="bdf2"):
         data = np.zeros(pat.nnz)
         R = np.zeros(n)
         assemble_solid(mesh.vertices, tris, sd.sdofs, ca, lw.lower, lw.upper, U, hist, zero,
-                       a0, W5, _PHI5, _DPHI5, pat.maps[0], data, R, True)
+                       a0, W5, _PHI5, _DPHI5, pat.maps[0], data, R, True, 0.0)
         A = pat.matrix(data)[tau_rows][:, tau_rows]
         # linear in tau at fixed velocity: one Newton step is exact
         tau_new = tau_now - spla.spsolve(A.tocsc(), R[tau_rows])

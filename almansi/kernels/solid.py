@@ -8,8 +8,12 @@ velocity relative to the mesh, L = grad v and F the objective terms of the law
     R_w += int tau : grad w
     R_S  = int [ Ca (a0 tau + h + (c . grad) tau + F(tau, L)) - (L + L^T) ] : S
 
-where a0 tau + h is the time-discretized d tau/dt|_mesh.  The Jacobian is exact with
-respect to (v, tau) at fixed mesh velocity.  Local DOF order: vx (6), vy (6),
+where a0 tau + h is the time-discretized d tau/dt|_mesh.  With ``supg`` = alpha > 0
+the stress test function becomes S + delta (c . grad) S (streamline upwind
+Petrov-Galerkin), delta = alpha / sqrt((2 a0)^2 + (2 |c| / h)^2), h the element size
+over the degree: a consistent term that damps the grid-scale wiggles a purely
+hyperbolic transport can grow.  The Jacobian is exact with respect to (v, tau) at fixed
+mesh velocity, except for the dependence of the SUPG weight on v.  Local DOF order: vx (6), vy (6),
 tau_xx (6), tau_xy (6), tau_yy (6).
 """
 from __future__ import annotations
@@ -25,14 +29,14 @@ N_LOC = 30
 
 @njit(cache=True)
 def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0,
-                   wq, phi, dphi, smap, data, res, want_jac):
+                   wq, phi, dphi, smap, data, res, want_jac, supg):
     """Add the solid terms of every solid triangle.
 
     vertices (n_v, 2); triangles (n_s, 3) the solid triangles; sdofs (n_s, 30) global
     DOFs; ca (n_s,) capillary number; lower, upper: law weights; U, Hist (N,) unknowns
     and stress history h; Wm (N,) mesh velocity in the velocity slots; wq (n_q,),
     phi (n_q, 6), dphi (n_q, 6, 3); smap (n_s, 30, 30) CSR positions; data, res added to
-    (data only when ``want_jac``).
+    (data only when ``want_jac``); supg: SUPG coefficient alpha (0: plain Galerkin).
     """
     n_s = triangles.shape[0]
     n_q = wq.shape[0]
@@ -51,11 +55,13 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
     gt = np.empty((3, 2))          # grad tau_a at the point
     dFdT = np.empty((3, 3))        # d F_a / d tau_b
     dFdL = np.empty((3, 2, 2))     # d F_a / d L_cd
+    wtest = np.empty(6)            # stress test functions at the point
     for e in range(n_s):
         for k in range(3):
             x[k] = vertices[triangles[e, k], 0]
             y[k] = vertices[triangles[e, k], 1]
         area = affine_geometry(x, y, gl)
+        h_e = 0.5 * np.sqrt(2.0 * abs(area))       # element size over the P2 degree
         for i in range(6):
             for c in range(2):
                 d = sdofs[e, 6 * c + i]
@@ -122,16 +128,23 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
             r0 = Ca * (a0 * txx + hq[0] + c0 * gt[0, 0] + c1 * gt[0, 1] + Fxx) - 2.0 * L00
             r1 = Ca * (a0 * txy + hq[1] + c0 * gt[1, 0] + c1 * gt[1, 1] + Fxy) - (L01 + L10)
             r2 = Ca * (a0 * tyy + hq[2] + c0 * gt[2, 0] + c1 * gt[2, 1] + Fyy) - 2.0 * L11
+            # stress test functions S_i = phi_i + delta (c . grad phi_i) (SUPG)
+            delta = 0.0
+            if supg > 0.0:
+                cn = np.sqrt(c0 * c0 + c1 * c1)
+                delta = supg / np.sqrt((2.0 * a0) ** 2 + (2.0 * cn / h_e) ** 2 + 1e-300)
+            for i in range(6):
+                wtest[i] = phi[q, i] + delta * (c0 * g[i, 0] + c1 * g[i, 1])
             for i in range(6):
                 Fe[i] += dA * (txx * g[i, 0] + txy * g[i, 1])
                 Fe[6 + i] += dA * (txy * g[i, 0] + tyy * g[i, 1])
-                Fe[12 + i] += dA * r0 * phi[q, i]
-                Fe[18 + i] += dA * r1 * phi[q, i]
-                Fe[24 + i] += dA * r2 * phi[q, i]
+                Fe[12 + i] += dA * r0 * wtest[i]
+                Fe[18 + i] += dA * r1 * wtest[i]
+                Fe[24 + i] += dA * r2 * wtest[i]
             if not want_jac:
                 continue
             for i in range(6):
-                fi = phi[q, i] * dA
+                fi = wtest[i] * dA
                 for j in range(6):
                     fj = phi[q, j]
                     gjx = g[j, 0]

@@ -1,0 +1,121 @@
+"""One elastic particle in shear at test resolution (48 surface nodes, H = 8, L = 16).
+
+The full-resolution study is tools/validate_single.py (docs/validation.md); here the
+same claims are checked on a coarse mesh with bounds that the coarse mesh must meet.
+"""
+import numpy as np
+import pytest
+
+from almansi.ale import vertex_normals
+from almansi.case import case_from_dict
+from almansi.simulation import Simulation
+
+
+def _case(Ca=0.2, Re=0.125, t_end=6.0, law="almansi", **extra):
+    d = dict(flow=dict(Re=Re, Ca=Ca, law=law), channel=dict(H=8.0, L=16.0),
+             particles=[dict(center=[8.0, 4.0])],
+             mesh=dict(surface_nodes=48, far_size=0.5, grading=0.3),
+             time=dict(t_end=t_end, dt=0.01, tol=1e-3), solver=dict(newton_tol=1e-6))
+    for k, v in extra.items():
+        d[k].update(v)
+    return case_from_dict(d)
+
+
+def _run(case, sample=0.25):
+    sim = Simulation(case)
+    rows = []
+    for t in np.arange(sample, case.time.t_end + 1e-9, sample):
+        sim.advance_to(float(t))
+        if case.channel.stop_time is not None and abs(t - case.channel.stop_time) < 1e-9:
+            sim.restart_history()
+        rows.append(sim.row(0.0))
+    return sim, {k: np.array([r[k] for r in rows]) for k in rows[0]}
+
+
+@pytest.fixture(scope="module")
+def ca02():
+    return _run(_case())
+
+
+def test_steady_ellipse_with_tank_treading(ca02):
+    sim, s = ca02
+    late = s["time"] >= 4.0
+    D = s["p0_D"][late]
+    print(f"\nCa = 0.2: D = {D.mean():.4f} (+- {np.ptp(D) / 2:.4f}), "
+          f"phi = {s['p0_phi'][late].mean():.2f}")
+    assert 0.18 < D.mean() < 0.23                       # D ~ Ca
+    assert np.ptp(D) < 0.1 * D.mean()                   # settled
+    assert 35.0 < s["p0_phi"][late].mean() < 43.0
+    # tank-treading: the surface material moves along the surface
+    mesh = sim.stepper.mesh_at(sim.state)
+    srf = mesh.surfaces[0]
+    v = sim.stepper.nodal_velocity(sim.state.U)[srf] - [s["p0_u"][-1], s["p0_v"][-1]]
+    n = vertex_normals(mesh.vertices[srf])
+    un = np.abs(np.sum(v * n, 1))
+    ut = np.abs(v[:, 0] * -n[:, 1] + v[:, 1] * n[:, 0])
+    assert ut.mean() > 0.1                              # it really rotates
+    assert un.max() < 0.05 * ut.mean()
+    # the particle stays at the centre of the channel
+    assert abs(s["p0_y"][-1] - 4.0) < 1e-3 and abs(s["p0_v"][-1]) < 1e-3
+
+
+def test_area_is_conserved(ca02):
+    _, s = ca02
+    err = np.abs(s["p0_area_error"]).max()
+    print(f"\nmax |1 - A/A0| = {err:.2e}")
+    assert err < 1e-3
+
+
+def test_small_ca_is_linear_and_monotone():
+    _, s = _run(_case(Ca=0.05, t_end=4.0))
+    D = s["p0_D"]
+    late = s["time"] >= 3.0
+    print(f"\nCa = 0.05: D/Ca = {D[late].mean() / 0.05:.3f}, phi = {s['p0_phi'][late].mean():.2f}")
+    assert abs(D[late].mean() / 0.05 - 1) < 0.1
+    assert 42.0 < s["p0_phi"][late].mean() < 46.0
+    k = int(np.argmax(D))
+    assert np.all(np.diff(D[:k + 1]) > -1e-5)          # D(t) rises monotonically
+
+
+def test_recovery_after_the_walls_stop():
+    case = _case(t_end=10.0, channel=dict(stop_time=5.0))
+    sim, s = _run(case)
+    mesh = sim.stepper.mesh_at(sim.state)
+    P = mesh.vertices[mesh.surfaces[0]]
+    r = np.linalg.norm(P - P.mean(0), axis=1)
+    rmax = np.abs(r / 0.5 - 1).max()
+    print(f"\nrecovery: D {s['p0_D'][s['time'] == 5.0][0]:.4f} -> {s['p0_D'][-1]:.5f}; "
+          f"max |r/r0 - 1| = {rmax:.2%}")
+    assert s["p0_D"][s["time"] == 5.0][0] > 0.15
+    assert s["p0_D"][-1] < 0.01
+    assert rmax < 0.02
+
+
+def test_stokes_limit_takes_larger_steps():
+    _, s0 = _run(_case(Re=0.0, t_end=3.0))
+    _, s1 = _run(_case(Re=0.125, t_end=3.0))
+    print(f"\nsteps to t = 3: Re = 0: {s0['step'][-1]:.0f}, Re = 0.125: {s1['step'][-1]:.0f}; "
+          f"D {s0['p0_D'][-1]:.4f} vs {s1['p0_D'][-1]:.4f}")
+    assert s0["step"][-1] < s1["step"][-1]
+    assert abs(s0["p0_D"][-1] - s1["p0_D"][-1]) < 0.05 * s1["p0_D"][-1]
+
+
+def test_almansi_and_neo_hookean_give_the_same_solid():
+    """In 2D with det B = 1, Cayley-Hamilton gives B^-1 = tr(B) I - B, so
+    I - B^-1 = (B - I) - (tr B - 2) I: the two laws differ by an isotropic stress that
+    the pressure absorbs.  Shape, velocity and the deviatoric stress must agree; the
+    isotropic parts differ by (tr B - 2) / Ca >= 0."""
+    from almansi.probes import probe
+    runs = {}
+    for name in ("almansi", "neo_hookean"):
+        sim, s = _run(_case(Ca=0.3, t_end=3.0, law=name))
+        runs[name] = (s, probe(sim.stepper, sim.state, np.array([[8.1, 4.1], [7.9, 3.8]])))
+    (sa, pa), (sn, pn) = runs["almansi"], runs["neo_hookean"]
+    print(f"\nCa = 0.3: D almansi {sa['p0_D'][-1]:.5f}, neo_hookean {sn['p0_D'][-1]:.5f}")
+    assert abs(sa["p0_D"][-1] - sn["p0_D"][-1]) < 0.01 * sa["p0_D"][-1]
+    assert np.allclose(pa["txy"], pn["txy"], rtol=0.02, atol=0.01)
+    assert np.allclose(pa["txx"] - pa["tyy"], pn["txx"] - pn["tyy"], rtol=0.02, atol=0.01)
+    iso = 0.5 * ((pn["txx"] + pn["tyy"]) - (pa["txx"] + pa["tyy"]))     # (tr B - 2) / Ca
+    assert np.all(iso > 0.05)
+    # the pressure takes up the isotropic difference: p_n - p_a = iso
+    assert np.allclose(pn["p"] - pa["p"], iso, rtol=0.05, atol=0.01)
