@@ -72,7 +72,7 @@ def test_simple_shear_closed_form(solid_square, name):
         errs.append(np.abs(tau.mean(0) - exact).max())
     order = np.polyfit(np.log(1.0 / np.array(steps)), np.log(errs), 1)[0]
     print(f"\n{name}: tau(gamma=1) = {tau.mean(0)} exact {exact}; errors "
-          f"{np.array2string(np.array(errs), precision=2)}; observed order {order:.2f}")
+          f"{' '.join(f'{e:.2e}' for e in errs)}; observed order {order:.2f}")
     assert errs[-1] < 1e-3 * np.abs(exact).max()
     assert order >= 1.9
 

@@ -54,7 +54,7 @@ class SpatialConvergence:
                      pressure_l2=_fit(hs, errs[:, 2]))
         print(f"\n{type(self).__name__}: h = {np.round(hs, 4).tolist()}")
         for k, name in enumerate(rates):
-            print(f"  {name:12s} errors {np.array2string(errs[:, k], precision=3)} "
+            print(f"  {name:12s} errors {' '.join(f'{e:.3e}' for e in errs[:, k])} "
                   f"rate {rates[name]:.3f}")
         for name, bound in self.min_rates.items():
             assert rates[name] >= bound, (name, rates[name])
@@ -110,5 +110,5 @@ def test_time_order(name):
                                 lambda x, y: ms.velocity(x, y, t), lambda x, y: ms.grad(x, y, t))
         errs.append(l2)
     order = _fit(1.0 / np.array(steps), errs)
-    print(f"\n{name}: errors {np.array2string(np.array(errs), precision=3)} order {order:.3f}")
+    print(f"\n{name}: errors {' '.join(f'{e:.3e}' for e in errs)} order {order:.3f}")
     assert order >= EXPECTED_TIME_ORDER[name]
