@@ -81,13 +81,17 @@ class ParticleConfig:
 class MeshConfig:
     """``[mesh]``: surface resolution and element sizes; ``wall_size`` None lets the mesher
     choose; ``surface_relax`` is the time over which surface nodes slide back to equal
-    spacing (0: they only move normally)."""
+    spacing (0: they only move normally); the mesh is regenerated when its smallest angle
+    falls below ``remesh_min_angle`` (degrees) or its radius ratio below
+    ``remesh_radius_ratio`` (0 and 0: never)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
     grading: float = field(default=0.25, metadata=_rule(gt=0.0))
     wall_size: float | None = field(default=None, metadata=_rule(gt=0.0))
     surface_relax: float = field(default=0.25, metadata=_rule(ge=0.0))
+    remesh_min_angle: float = field(default=15.0, metadata=_rule(ge=0.0))
+    remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
 
 
 @dataclass(frozen=True)

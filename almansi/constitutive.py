@@ -4,6 +4,8 @@ The solid extra stress tau (symmetric, stored as (xx, xy, yy)) obeys
 
     Ca (d tau/dt + v . grad tau + F(tau, L)) = L + L^T,     L_ij = d v_i / d x_j,
 
+(the kernels use the deviator of L + L^T, equal for div v = 0, see kernels/solid.py)
+
 with the objective terms of a convected derivative
 
     almansi      (lower-convected):  F = L^T tau + tau L    ->  tau = eta_s (I - B^-1)

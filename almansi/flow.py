@@ -20,6 +20,7 @@ import numpy as np
 from .elements import p2_dbary, p2_values
 from .kernels.flow import assemble_flow
 from .kernels.solid import assemble_solid
+from .kernels.surface import GAUSS_S, GAUSS_W, assemble_surface, surface_edges
 from .mesh import Mesh
 from .newton import NewtonSolver
 from .pattern import build_pattern
@@ -95,6 +96,7 @@ class Solid:
     lower: float = 1.0      # law weights, see almansi.constitutive
     upper: float = 0.0
     supg: float = 0.0       # SUPG coefficient of the stress transport (0: Galerkin)
+    surface_term: bool = True   # energy-neutral surface term, almansi.kernels.surface
 
 
 class FlowProblem:
@@ -129,6 +131,7 @@ class FlowProblem:
             ca = np.asarray(self.solid.ca, float)
             self._ca = ca[mesh.region[self.stress.tris] - 1]            # (n_s,)
             self._solid_tris = np.ascontiguousarray(mesh.triangles[self.stress.tris])
+            self._edge_tri, self._edge_loc = surface_edges(mesh, self.stress.tris)
         self.pattern = build_pattern(self.n, blocks)
         self.mu = visc[mesh.region]                                     # (n_t,)
         self._fluid_rule = _RULE2 if (self.Re == 0 and force is None) else _RULE5
@@ -197,6 +200,10 @@ class FlowProblem:
                            self.solid.lower, self.solid.upper, U, hist, wm, float(a0),
                            W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac,
                            float(self.solid.supg))
+            if self.solid.surface_term:
+                assemble_surface(verts, self._solid_tris, self.stress.sdofs, self._ca,
+                                 self._edge_tri, self._edge_loc, U, wm, GAUSS_S, GAUSS_W,
+                                 self.pattern.maps[1], data, R, jac)
         R[self.dirichlet_rows] = U[self.dirichlet_rows] - self.dirichlet_values(t)
         if not jacobian:
             return None, R
@@ -212,16 +219,4 @@ class FlowProblem:
         fq = self.force_at_quadrature(t)
         stats = newton.solve(lambda V, jac=True: self.assemble(V, t, force_q=fq, jacobian=jac),
                              U, id(self.pattern))
-        return U, stats
-
-    def step(self, newton: NewtonSolver, U_now, U_prev, t_new, coeffs):
-        """One implicit step to ``t_new``: du/dt ~ a0 U + a1 U_now + a2 U_prev."""
-        a0, a1, a2 = coeffs
-        hist = a1 * U_now + (a2 * U_prev if a2 != 0.0 else 0.0)
-        U = U_now.copy()
-        self.impose(U, t_new)
-        fq = self.force_at_quadrature(t_new)
-        stats = newton.solve(
-            lambda V, jac=True: self.assemble(V, t_new, a0, hist, force_q=fq, jacobian=jac),
-            U, id(self.pattern))
         return U, stats

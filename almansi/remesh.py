@@ -20,7 +20,11 @@ old mesh at its current vertex positions:
 Nodes that coincide with old ones, the kept surface vertices and the midpoints of the kept
 surface edges, take the old values exactly (velocity, the pressure on each side, the
 stress), by index rather than by location.  Fields that are P2 (velocity, stress) or
-region-wise P1 (pressure) polynomials are reproduced to round-off.
+region-wise P1 (pressure) polynomials are reproduced to round-off.  P1 interpolation
+creates no new extrema but smooths; P2 interpolation is not bounded by the nodal values,
+so many remeshes back and forth between the *same* two meshes can amplify mesh-scale
+noise.  Remeshes after motion give meshes that differ, and there the error stays small
+(tests/test_remesh.py: 100 cycles).
 
 The projected vector is a state on the new mesh at the same time; the time history
 (``U_prev``, ``X_prev``, ``dt_prev``) is not projected, so the caller restarts the time

@@ -34,7 +34,8 @@ TIMESERIES = "timeseries.csv"
 SUMMARY = "summary.json"
 #: Names that ``force`` may remove from an existing run directory.  Anything else in
 #: the directory is left alone.
-KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "shapes", "fields", "plots", "run.pvd")
+KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "shapes", "fields", "plots", "run.pvd",
+                 "last_good_state.npz")
 
 
 class RunDirError(CaseError):

@@ -35,7 +35,8 @@ from .meshgen import case_mesh
 from .newton import NewtonSolver
 from .norms import velocity_errors
 from .shape import polygon_area_centroid
-from .stepper import Stepper, StepRejected
+from .remesh import needs_remesh, project_state, remesh
+from .stepper import State, Stepper, StepRejected
 
 
 class SolverFailure(RuntimeError):
@@ -43,7 +44,7 @@ class SolverFailure(RuntimeError):
 
 
 BASE_COLUMNS = ["time", "step", "dt", "newton_iterations", "factorizations",
-                "rejected_steps", "kinetic_energy", "wall_seconds"]
+                "rejected_steps", "remeshes", "kinetic_energy", "wall_seconds"]
 
 
 def wall_speed_at(case: Case, t: float) -> float:
@@ -51,10 +52,10 @@ def wall_speed_at(case: Case, t: float) -> float:
     return 0.0 if (c.stop_time is not None and t > c.stop_time) else c.wall_speed
 
 
-def build_problem(case: Case) -> FlowProblem:
-    """The mesh and monolithic problem of a case."""
+def build_problem(case: Case, mesh=None) -> FlowProblem:
+    """The monolithic problem of a case on ``mesh`` (default: the case's initial mesh)."""
     c = case.channel
-    mesh = case_mesh(case)
+    mesh = case_mesh(case) if mesh is None else mesh
     wall = lambda x, y, t: np.stack([wall_speed_at(case, t) * (y - 0.5 * c.H),
                                      np.zeros_like(y)], axis=1)
     solid = None
@@ -82,9 +83,8 @@ class Simulation:
         self.problem = build_problem(case)
         self.newton = NewtonSolver(make_solver(case.solver.linear), tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
-        self.stepper = Stepper(self.problem, self.newton, case.time.scheme,
-                               geometry=case.solver.geometry,
-                               surface_relax=case.mesh.surface_relax)
+        self.stepper = self._stepper()
+        self.remeshes = 0
         self.state = self.stepper.initial_state()
         mesh = self.problem.mesh
         self.areas0 = [polygon_area_centroid(mesh.vertices[s])[0] for s in mesh.surfaces]
@@ -96,6 +96,41 @@ class Simulation:
         self._err_slots = self._error_slots()
         self._surface = (np.concatenate(mesh.surfaces) if mesh.surfaces else np.zeros(0, int))
         self._scale_x = min((p.diameter for p in case.particles), default=1.0)
+
+    def _stepper(self) -> Stepper:
+        c = self.case
+        return Stepper(self.problem, self.newton, c.time.scheme, geometry=c.solver.geometry,
+                       surface_relax=c.mesh.surface_relax)
+
+    # ------------------------------------------------------------------ remeshing
+    def maybe_remesh(self) -> bool:
+        """Regenerate the mesh and project the state when the moved mesh has degraded."""
+        m = self.case.mesh
+        if not self.stepper.moving or (m.remesh_min_angle <= 0 and m.remesh_radius_ratio <= 0):
+            return False
+        bad, _ = needs_remesh(self.stepper.mesh_at(self.state), m.remesh_min_angle,
+                              m.remesh_radius_ratio)
+        if not bad:
+            return False
+        self.remesh_now()
+        return True
+
+    def remesh_now(self) -> None:
+        """Remesh from the current surfaces, project, and restart the time scheme."""
+        m = self.case.mesh
+        new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size)
+        new_problem = build_problem(self.case, new_mesh)
+        U = project_state(self.problem, self.state, new_problem)
+        new_problem.impose(U, self.state.t)
+        self.problem = new_problem
+        self.newton.invalidate()
+        self.stepper = self._stepper()
+        self.state = State(t=self.state.t, step=self.state.step, U=U,
+                           X=new_mesh.vertices.copy())
+        self.history = deque([self.state], maxlen=3)
+        self._err_slots = self._error_slots()
+        self._surface = np.concatenate(new_mesh.surfaces)
+        self.remeshes += 1
 
     # ------------------------------------------------------------------ error control
     def _error_slots(self):
@@ -165,6 +200,7 @@ class Simulation:
             self.history.append(new)
             self.newton_iterations += info.newton_iterations
             self.last_info = info
+            self.maybe_remesh()
             if err is not None:
                 grow = 0.9 * max(err, 1e-10) ** (-1 / 3)
                 # a step shortened to land on an output time does not shrink the next one
@@ -195,7 +231,7 @@ class Simulation:
         row = dict(time=st.t, step=st.step, dt=info.dt if info else 0.0,
                    newton_iterations=info.newton_iterations if info else 0,
                    factorizations=self.newton.total_factorizations,
-                   rejected_steps=self.rejected, kinetic_energy=ke,
+                   rejected_steps=self.rejected, remeshes=self.remeshes, kinetic_energy=ke,
                    wall_seconds=_time.perf_counter() - wall0)
         if not case.particles:
             c = case.channel
@@ -224,14 +260,6 @@ def _write_shapes(rundir, index: int, sim: Simulation) -> None:
         f"# t = {sim.state.t:.17g}\nparticle,x,y\n" + "\n".join(rows) + "\n")
 
 
-def _fields_due(case: Case, t: float) -> bool:
-    fi = case.output.fields_interval
-    if fi <= 0:
-        return False
-    k = round(t / fi)
-    return abs(t - k * fi) < 1e-9 * max(1.0, t) or abs(t - case.time.t_end) < 1e-12
-
-
 def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
     from .vtk import fields_for_output, write_vtu
     d = rundir.path / "fields"
@@ -240,6 +268,21 @@ def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
     name = f"fields_{index:05d}.vtu"
     write_vtu(d / name, mesh, pdata, cdata, time=sim.state.t)
     pvd.add(sim.state.t, d / name)
+
+
+def save_state(path, sim: Simulation) -> None:
+    """Write the current state (unknowns, vertices, previous level) atomically as .npz."""
+    import os
+    import tempfile
+    st = sim.state
+    fd, tmp = tempfile.mkstemp(dir=str(path.parent), suffix=".npz.tmp")
+    os.close(fd)
+    with open(tmp, "wb") as f:
+        np.savez(f, t=st.t, step=st.step, U=st.U, X=st.X,
+                 U_prev=st.U if st.U_prev is None else st.U_prev,
+                 X_prev=st.X if st.X_prev is None else st.X_prev,
+                 dt_prev=np.nan if st.dt_prev is None else st.dt_prev, dt=sim.dt)
+    os.replace(tmp, path)
 
 
 def run(case: Case, rundir, quiet: bool = False) -> dict:
@@ -273,9 +316,11 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                 ts.append(row)
                 _write_shapes(rundir, index, sim)
                 index += 1
-                if _fields_due(case, sim.state.t):
+                # fields at the first output time at or after each multiple of the interval
+                fi = case.output.fields_interval
+                if fi > 0 and sim.state.t >= n_fields * fi * (1 - 1e-9):
                     _write_fields(rundir, sim, pvd, n_fields)
-                    n_fields += 1
+                    n_fields = int(np.floor(sim.state.t / fi * (1 + 1e-9))) + 1
                 for k in range(len(case.particles)):
                     max_area_err = max(max_area_err, abs(row[f"p{k}_area_error"]))
                 if not quiet:
@@ -286,6 +331,10 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                           file=sys.stderr, flush=True)
         except SolverFailure as exc:
             status, message = "failed", str(exc)
+            save_state(rundir.path / "last_good_state.npz", sim)
+            if case.output.fields_interval > 0:
+                _write_fields(rundir, sim, pvd, n_fields)
+            message += f" (last good state at t = {sim.state.t:.6g} in last_good_state.npz)"
     final = sim.row(wall0)
     particles = [{key: final[f"p{k}_{key}"] for key in
                   ("x", "y", "u", "v", "a", "b", "phi", "D", "area", "area_error")}
@@ -293,7 +342,8 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                  for k in range(len(case.particles))]
     summary = dict(almansi_version=__version__, status=status, message=message,
                    final_time=sim.state.t, steps=sim.state.step,
-                   rejected_steps=sim.rejected, wall_seconds=_time.perf_counter() - wall0,
+                   rejected_steps=sim.rejected, remeshes=sim.remeshes,
+                   wall_seconds=_time.perf_counter() - wall0,
                    newton_iterations=sim.newton_iterations,
                    factorizations=sim.newton.total_factorizations,
                    mesh=dict(triangles=int(sim.problem.mesh.n_triangles),

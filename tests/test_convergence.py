@@ -11,7 +11,8 @@ from almansi.linsolve import make_solver
 from almansi.meshgen import ParticleShape, channel_mesh
 from almansi.newton import NewtonSolver
 from almansi.norms import pressure_error, velocity_errors
-from almansi.timeschemes import SCHEMES, scheme
+from almansi.stepper import State, Stepper
+from almansi.timeschemes import SCHEMES
 from manufactured import steady_solution, unsteady_polynomial
 
 L, H = 2.0, 1.0
@@ -100,13 +101,13 @@ def test_time_order(name):
 
     errs, steps = [], (10, 20, 40, 80)
     for n in steps:
-        dt, t = 1.0 / n, 0.0
-        newton = NewtonSolver(make_solver("superlu"), tol=1e-12)
-        U_now, U_prev, dt_prev = exact(0.0), exact(0.0), None
+        dt = 1.0 / n
+        stepper = Stepper(prob, NewtonSolver(make_solver("superlu"), tol=1e-12), name)
+        state = State(t=0.0, step=0, U=exact(0.0), X=mesh.vertices.copy())
         for _ in range(n):
-            U, _ = prob.step(newton, U_now, U_prev, t + dt, scheme(name)(dt, dt_prev))
-            U_prev, U_now, dt_prev, t = U_now, U, dt, t + dt
-        l2, _ = velocity_errors(mesh, _nodal(mesh, U_now, prob.dofs),
+            state, _ = stepper.step(state, dt)
+        t = state.t
+        l2, _ = velocity_errors(mesh, _nodal(mesh, state.U, prob.dofs),
                                 lambda x, y: ms.velocity(x, y, t), lambda x, y: ms.grad(x, y, t))
         errs.append(l2)
     order = _fit(1.0 / np.array(steps), errs)

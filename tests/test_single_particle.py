@@ -102,9 +102,10 @@ def test_stokes_limit_takes_larger_steps():
 
 def test_almansi_and_neo_hookean_give_the_same_solid():
     """In 2D with det B = 1, Cayley-Hamilton gives B^-1 = tr(B) I - B, so
-    I - B^-1 = (B - I) - (tr B - 2) I: the two laws differ by an isotropic stress that
-    the pressure absorbs.  Shape, velocity and the deviatoric stress must agree; the
-    isotropic parts differ by (tr B - 2) / Ca >= 0."""
+    I - B^-1 = (B - I) - (tr B - 2) I: the two laws differ by an isotropic stress only,
+    which an incompressible solid cannot feel.  The momentum equation takes dev(tau), so
+    shape, velocity, pressure and the deviatoric stress must agree, while the isotropic
+    parts differ by (tr B - 2) / Ca >= 0."""
     from almansi.probes import probe
     runs = {}
     for name in ("almansi", "neo_hookean"):
@@ -115,7 +116,27 @@ def test_almansi_and_neo_hookean_give_the_same_solid():
     assert abs(sa["p0_D"][-1] - sn["p0_D"][-1]) < 0.01 * sa["p0_D"][-1]
     assert np.allclose(pa["txy"], pn["txy"], rtol=0.02, atol=0.01)
     assert np.allclose(pa["txx"] - pa["tyy"], pn["txx"] - pn["tyy"], rtol=0.02, atol=0.01)
+    assert np.allclose(pa["p"], pn["p"], rtol=0.02, atol=0.01)
     iso = 0.5 * ((pn["txx"] + pn["tyy"]) - (pa["txx"] + pa["tyy"]))     # (tr B - 2) / Ca
     assert np.all(iso > 0.05)
-    # the pressure takes up the isotropic difference: p_n - p_a = iso
-    assert np.allclose(pn["p"] - pa["p"], iso, rtol=0.05, atol=0.01)
+
+
+def test_a_remesh_mid_run_does_not_disturb_the_particle():
+    case = _case(t_end=3.0)
+    ref, s_ref = _run(case)
+    sim = Simulation(case)
+    sim.advance_to(1.5)
+    tri_before = sim.problem.mesh.n_triangles
+    X_surface = sim.state.X[sim.problem.mesh.surfaces[0]].copy()
+    D_before = sim.row(0.0)["p0_D"]
+    sim.remesh_now()
+    assert sim.remeshes == 1
+    # the surface is kept exactly, so the shape diagnostics do not jump
+    assert np.array_equal(sim.state.X[sim.problem.mesh.surfaces[0]], X_surface)
+    assert sim.row(0.0)["p0_D"] == D_before
+    sim.advance_to(3.0)
+    D, D_ref = sim.row(0.0)["p0_D"], s_ref["p0_D"][-1]
+    print(f"\nremesh at t = 1.5 ({tri_before} -> {sim.problem.mesh.n_triangles} triangles): "
+          f"D(3) = {D:.5f} vs {D_ref:.5f} without")
+    assert abs(D - D_ref) < 0.01 * D_ref
+    assert abs(sim.row(0.0)["p0_area_error"]) < 1e-3

@@ -5,8 +5,15 @@ For a solid triangle, with test functions w (velocity) and S (stress), c = v - v
 velocity relative to the mesh, L = grad v and F the objective terms of the law
 (:mod:`almansi.constitutive`):
 
-    R_w += int tau : grad w
-    R_S  = int [ Ca (a0 tau + h + (c . grad) tau + F(tau, L)) - (L + L^T) ] : S
+    R_w += int dev(tau) : grad w
+    R_S  = int [ Ca (a0 tau + h + (c . grad) tau + F(tau, L)) - dev(L + L^T) ] : S
+
+dev(L + L^T) = L + L^T - (div v) I equals L + L^T for the incompressible solid; the
+discrete velocity is divergence-free only weakly (against P1), and at small Ca the
+pointwise remainder, amplified by 1/Ca, would pile up in the isotropic part of tau.
+The isotropic part of tau is a pressure for an incompressible solid, so the momentum
+equation takes dev(tau) (and p is the full mean stress); the pair dev(tau) : grad w /
+dev(L + L^T) : S keeps the discrete elastic energy balance of the continuum.
 
 where a0 tau + h is the time-discretized d tau/dt|_mesh.  With ``supg`` = alpha > 0
 the stress test function becomes S + delta (c . grad) S (streamline upwind
@@ -125,9 +132,10 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
             dFdL[2, 1, 0] = -2.0 * upper * txy
             dFdL[2, 1, 1] = 2.0 * lu * tyy
             # constitutive residual at the point, per component
-            r0 = Ca * (a0 * txx + hq[0] + c0 * gt[0, 0] + c1 * gt[0, 1] + Fxx) - 2.0 * L00
+            # source: the deviator of L + L^T (the discrete div v is zero only weakly)
+            r0 = Ca * (a0 * txx + hq[0] + c0 * gt[0, 0] + c1 * gt[0, 1] + Fxx) - (L00 - L11)
             r1 = Ca * (a0 * txy + hq[1] + c0 * gt[1, 0] + c1 * gt[1, 1] + Fxy) - (L01 + L10)
-            r2 = Ca * (a0 * tyy + hq[2] + c0 * gt[2, 0] + c1 * gt[2, 1] + Fyy) - 2.0 * L11
+            r2 = Ca * (a0 * tyy + hq[2] + c0 * gt[2, 0] + c1 * gt[2, 1] + Fyy) - (L11 - L00)
             # stress test functions S_i = phi_i + delta (c . grad phi_i) (SUPG)
             delta = 0.0
             if supg > 0.0:
@@ -135,9 +143,10 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
                 delta = supg / np.sqrt((2.0 * a0) ** 2 + (2.0 * cn / h_e) ** 2 + 1e-300)
             for i in range(6):
                 wtest[i] = phi[q, i] + delta * (c0 * g[i, 0] + c1 * g[i, 1])
+            sxx = 0.5 * (txx - tyy)        # deviator of tau (its trace is a pressure)
             for i in range(6):
-                Fe[i] += dA * (txx * g[i, 0] + txy * g[i, 1])
-                Fe[6 + i] += dA * (txy * g[i, 0] + tyy * g[i, 1])
+                Fe[i] += dA * (sxx * g[i, 0] + txy * g[i, 1])
+                Fe[6 + i] += dA * (txy * g[i, 0] - sxx * g[i, 1])
                 Fe[12 + i] += dA * r0 * wtest[i]
                 Fe[18 + i] += dA * r1 * wtest[i]
                 Fe[24 + i] += dA * r2 * wtest[i]
@@ -149,11 +158,13 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
                     fj = phi[q, j]
                     gjx = g[j, 0]
                     gjy = g[j, 1]
-                    # momentum rows, stress columns: tau : grad w
-                    Ke[i, 12 + j] += fj * g[i, 0] * dA
+                    # momentum rows, stress columns: dev(tau) : grad w
+                    Ke[i, 12 + j] += 0.5 * fj * g[i, 0] * dA
+                    Ke[i, 24 + j] -= 0.5 * fj * g[i, 0] * dA
                     Ke[i, 18 + j] += fj * g[i, 1] * dA
                     Ke[6 + i, 18 + j] += fj * g[i, 0] * dA
-                    Ke[6 + i, 24 + j] += fj * g[i, 1] * dA
+                    Ke[6 + i, 12 + j] -= 0.5 * fj * g[i, 1] * dA
+                    Ke[6 + i, 24 + j] += 0.5 * fj * g[i, 1] * dA
                     # stress rows, stress columns
                     tr = Ca * (a0 * fj + c0 * gjx + c1 * gjy) * fi
                     for a in range(3):
@@ -166,12 +177,14 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
                             v = Ca * (fj * gt[a, cc] + dFdL[a, cc, 0] * gjx
                                       + dFdL[a, cc, 1] * gjy)
                             Ke[12 + 6 * a + i, 6 * cc + j] += v * fi
-                    # - (L + L^T): xx row 2 d_x phi_j (vx); xy row d_y phi_j (vx) +
-                    # d_x phi_j (vy); yy row 2 d_y phi_j (vy)
-                    Ke[12 + i, j] -= 2.0 * gjx * fi
+                    # - dev(L + L^T): xx row -(L00 - L11), xy row -(L01 + L10),
+                    # yy row -(L11 - L00)
+                    Ke[12 + i, j] -= gjx * fi
+                    Ke[12 + i, 6 + j] += gjy * fi
                     Ke[18 + i, j] -= gjy * fi
                     Ke[18 + i, 6 + j] -= gjx * fi
-                    Ke[24 + i, 6 + j] -= 2.0 * gjy * fi
+                    Ke[24 + i, j] += gjx * fi
+                    Ke[24 + i, 6 + j] -= gjy * fi
         for i in range(N_LOC):
             res[sdofs[e, i]] += Fe[i]
         if want_jac:
