@@ -3,7 +3,7 @@
 A probe at a fixed point x reports v (P2), p (P1, of the region containing x) and, in a
 particle, tau (P2) at every output time; on a moving mesh the containing triangle is
 found anew each time.  :func:`spectrum` resamples a signal to a uniform grid, removes its
-linear trend, applies a Hann window and returns the one-sided amplitude spectrum with
+linear trend (and optionally a smooth transient), applies a Hann window and returns the one-sided amplitude spectrum with
 the peak frequency refined by a parabola through the three largest bins.
 """
 from __future__ import annotations
@@ -61,15 +61,22 @@ def probe(stepper, state, points: np.ndarray) -> dict:
     return out
 
 
-def spectrum(t: np.ndarray, signal: np.ndarray, n: int | None = None):
+def spectrum(t: np.ndarray, signal: np.ndarray, n: int | None = None,
+             detrend_window: float | None = None):
     """One-sided amplitude spectrum of a (possibly unevenly sampled) signal.
 
+    ``detrend_window`` (time) removes a slow transient first: a cubic Savitzky-Golay
+    smooth over that window is subtracted, so oscillations faster than the window stay.
     Returns ``(freq (k,), amplitude (k,), peak_frequency)``."""
     t = np.asarray(t, float)
     s = np.asarray(signal, float)
     n = n or max(64, 4 * len(t))
     tu = np.linspace(t[0], t[-1], n)
     su = np.interp(tu, t, s)
+    if detrend_window is not None:
+        from scipy.signal import savgol_filter
+        w = int(round(detrend_window / (tu[1] - tu[0]))) | 1
+        su = su - savgol_filter(su, max(5, w), 3)
     su = su - np.polyval(np.polyfit(tu, su, 1), tu)
     su = su * np.hanning(n)
     amp = np.abs(np.fft.rfft(su)) * 2 / n

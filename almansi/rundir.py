@@ -20,13 +20,13 @@ import csv
 import datetime
 import json
 import numbers
-import os
 import pathlib
 import shutil
 import tempfile
 
 import numpy as np
 
+from .atomic import atomic_write_text
 from .case import Case, CaseError, case_to_toml
 
 RESOLVED_CASE = "case.resolved.toml"
@@ -166,7 +166,7 @@ class RunDirectory:
         now = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
         header = f"# almansi {__version__}, resolved case from {case.source}, {now} UTC\n"
         target = self.path / RESOLVED_CASE
-        _atomic_write(target, header + case_to_toml(case))
+        atomic_write_text(target, header + case_to_toml(case))
         return target
 
     def timeseries(self, columns: list[str]) -> "TimeseriesWriter":
@@ -197,7 +197,7 @@ class RunDirectory:
             The file written.
         """
         target = self.path / SUMMARY
-        _atomic_write(target, json.dumps(d, indent=2, default=_json_default) + "\n")
+        atomic_write_text(target, json.dumps(d, indent=2, default=_json_default) + "\n")
         return target
 
 
@@ -210,23 +210,6 @@ def _json_default(obj):
     if isinstance(obj, (set, frozenset)):
         return sorted(obj)
     raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
-
-
-def _atomic_write(target: pathlib.Path, text: str) -> None:
-    """Write ``text`` to a temporary file next to ``target``, then rename it over ``target``."""
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 class TimeseriesWriter:

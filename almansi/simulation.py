@@ -25,6 +25,7 @@ from collections import deque
 import numpy as np
 
 from . import __version__
+from .atomic import atomic_write_bytes
 from .case import Case
 from .constitutive import law
 from .couette import startup
@@ -272,17 +273,14 @@ def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
 
 def save_state(path, sim: Simulation) -> None:
     """Write the current state (unknowns, vertices, previous level) atomically as .npz."""
-    import os
-    import tempfile
+    import io
     st = sim.state
-    fd, tmp = tempfile.mkstemp(dir=str(path.parent), suffix=".npz.tmp")
-    os.close(fd)
-    with open(tmp, "wb") as f:
-        np.savez(f, t=st.t, step=st.step, U=st.U, X=st.X,
-                 U_prev=st.U if st.U_prev is None else st.U_prev,
-                 X_prev=st.X if st.X_prev is None else st.X_prev,
-                 dt_prev=np.nan if st.dt_prev is None else st.dt_prev, dt=sim.dt)
-    os.replace(tmp, path)
+    buf = io.BytesIO()
+    np.savez(buf, t=st.t, step=st.step, U=st.U, X=st.X,
+             U_prev=st.U if st.U_prev is None else st.U_prev,
+             X_prev=st.X if st.X_prev is None else st.X_prev,
+             dt_prev=np.nan if st.dt_prev is None else st.dt_prev, dt=sim.dt)
+    atomic_write_bytes(path, buf.getvalue())
 
 
 def run(case: Case, rundir, quiet: bool = False) -> dict:

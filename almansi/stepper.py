@@ -25,7 +25,7 @@ and leaves the state untouched, so the caller can retry it smaller.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 

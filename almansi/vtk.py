@@ -20,14 +20,13 @@ a reader never sees a half-written file.
 from __future__ import annotations
 
 import base64
-import os
 import pathlib
-import tempfile
 from dataclasses import dataclass
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from .atomic import atomic_write_bytes
 from .elements import P2_EDGES
 from .quality import min_angles, radius_ratios
 
@@ -35,24 +34,6 @@ VTK_QUADRATIC_TRIANGLE = 22
 
 
 # ---------------------------------------------------------------------- file helpers
-
-def _atomic_write_bytes(target: pathlib.Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``target``, then rename it over it."""
-    target = pathlib.Path(target)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
 
 def _vtk_type(a: np.ndarray) -> tuple[np.ndarray, str]:
     """The array as little-endian Float64, Int64 or UInt8 and its VTK type name."""
@@ -162,7 +143,7 @@ def write_vtu(path, mesh, point_data: dict | None = None, cell_data: dict | None
               _data_array("types", types, encoding, i4),
               '      </Cells>\n', '    </Piece>\n', '  </UnstructuredGrid>\n',
               '</VTKFile>\n']
-    _atomic_write_bytes(path, "".join(parts).encode("utf-8"))
+    atomic_write_bytes(path, "".join(parts).encode("utf-8"))
     return path
 
 
@@ -298,5 +279,5 @@ class PvdCollection:
         text = ('<?xml version="1.0"?>\n'
                 '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
                 '  <Collection>\n' + rows + '  </Collection>\n</VTKFile>\n')
-        _atomic_write_bytes(self.path, text.encode("utf-8"))
+        atomic_write_bytes(self.path, text.encode("utf-8"))
         return self.path

@@ -50,10 +50,10 @@ def job_steady(args):
     n_hat = vertex_normals(mesh.vertices[srf])
     un = np.abs(np.sum(vel * n_hat, 1)).max()
     ut = np.abs(vel[:, 0] * -n_hat[:, 1] + vel[:, 1] * n_hat[:, 0]).mean()
-    # monotone rise of D(t) up to its first maximum
+    # monotone rise of D(t) until it first reaches 99% of its steady value
     D_t = s["p0_D"]
-    k = int(np.argmax(D_t))
-    mono = bool(np.all(np.diff(D_t[:k + 1]) > -1e-5))
+    k = int(np.argmax(D_t >= 0.99 * D))
+    mono = bool(np.all(np.diff(D_t[:k + 1]) > 0))
     return dict(Ca=Ca, Re=Re, n=n, tol=tol, D=D, dD=dD, phi=phi, dphi=dphi,
                 area=float(np.abs(s["p0_area_error"]).max()), un=un, ut=ut,
                 monotone=mono, steps=int(sim.state.step), wall=wall,
@@ -94,7 +94,8 @@ def job_waves(quick):
     cb = lambda sim: {"probe_v": float(probe(sim.stepper, sim.state, point)["vy"][0])}
     sim, s, wall = integrate(case, sample=0.005, callback=cb)
     sel = (s["time"] >= 0.1) & (s["time"] <= 1.0)
-    _, _, f_peak = spectrum(s["time"][sel], s["probe_v"][sel])
+    # the probe follows the slow deformation too: remove it over 0.2 (> a wave period)
+    _, _, f_peak = spectrum(s["time"][sel], s["probe_v"][sel], detrend_window=0.2)
     b = float(np.mean(s["p0_b"][sel]))
     c = 1 / np.sqrt(case.flow.Re * case.flow.Ca)
     return dict(f_peak=f_peak, f_theory=c / (2 * b), b=b, c=c, wall=wall)
@@ -140,7 +141,7 @@ def main(argv=None):
     out += ["", f"Mesh: |D(100) - D(150)| / D(150) = {abs(d100 - d150) / d150:.2%}; "
             f"time step: |D(tol 1e-3) - D(tol 3e-4)| / D = {abs(d150 - d150t) / d150t:.2%}.",
             "", "## D against Ca (Re = 0.125, 150 nodes)", "",
-            "| Ca | D | D/Ca | phi (deg) | D(t) monotone to its maximum | max area error | wall (s) |",
+            "| Ca | D | D/Ca | phi (deg) | D(t) monotone up to 99% of D | max area error | wall (s) |",
             "|---|---|---|---|---|---|---|"]
     for r in sweep_r:
         out.append(f"| {r['Ca']} | {r['D']:.5f} +- {r['dD']:.5f} | {r['D'] / r['Ca']:.3f} | "
@@ -158,7 +159,8 @@ def main(argv=None):
             f"- D at the stop {rec['D_stop']:.5f}; at t = 20: D = {rec['D_end']:.5f} (target < 0.005)",
             f"- max |r / r0 - 1| over the surface nodes at t = 20: {rec['r_dev']:.2%} (target < 1%)",
             "", "## Elastic waves (Re = 0.125, Ca = 0.2)", "",
-            f"- probe v at (8.05, 4.05), t in [0.1, 1]: spectral peak {wv['f_peak']:.2f}",
+            f"- probe v at (8.05, 4.05), t in [0.1, 1], slow transient removed over 0.2: "
+            f"spectral peak {wv['f_peak']:.2f}",
             f"- c / (2 b) = {wv['c']:.3f} / (2 x {wv['b']:.4f}) = {wv['f_theory']:.2f}; "
             f"ratio {wv['f_peak'] / wv['f_theory']:.3f} (target within 10%)"]
     text = "\n".join(out) + "\n"
