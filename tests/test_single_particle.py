@@ -140,3 +140,44 @@ def test_a_remesh_mid_run_does_not_disturb_the_particle():
           f"D(3) = {D:.5f} vs {D_ref:.5f} without")
     assert abs(D - D_ref) < 0.01 * D_ref
     assert abs(sim.row(0.0)["p0_area_error"]) < 1e-3
+
+
+def test_stiff_particle_surface_stress_and_pressure():
+    """Ca = 0.004 (the paper's Table 1): a nearly rigid, freely rotating particle.  On the
+    solid side of the surface tau_xx + tau_yy ~ 0 and tau_xy ~ 2; the fluid pressure on
+    the surface follows -2 sin(2 theta) (Bretherton's freely rotating cylinder)."""
+    from almansi.diagnostics import surface_profiles
+    d = dict(mesh=dict(surface_nodes=64, far_size=0.5, grading=0.3))
+    case = _case(Ca=0.004, t_end=2.0, **d)
+    sim, s = _run(case, sample=0.5)
+    prof = surface_profiles(sim.stepper.mesh_at(sim.state), sim.stepper, sim.state.U)
+    trace = prof["tau_xx"] + prof["tau_yy"]
+    p_err = np.abs(prof["p_fluid"] + 2 * np.sin(2 * prof["theta"])).max()
+    print(f"\nCa = 0.004: max |tau_xx + tau_yy| {np.abs(trace).max():.4f}, mean tau_xy "
+          f"{prof['tau_xy'].mean():.4f}, max |p + 2 sin 2theta| {p_err:.4f}, D {s['p0_D'][-1]:.5f}")
+    assert np.abs(trace).max() < 0.03
+    assert abs(prof["tau_xy"].mean() / 2 - 1) < 0.1          # 64 nodes; 150 in tools/
+    assert p_err < 0.15
+    assert abs(s["p0_phi"][-1] - 45) < 2.0                  # D ~ 0.005: phi is coarse here
+
+
+def test_elastic_waves_in_the_transient():
+    """Re = 0.125, Ca = 0.2: a probe near the centre oscillates at about c / (2 b)."""
+    from almansi.probes import probe, spectrum
+    d = dict(mesh=dict(surface_nodes=64, far_size=0.5, grading=0.3),
+             time=dict(dt=0.002, dt_max=0.005))
+    case = _case(t_end=1.0, **d)
+    sim = Simulation(case)
+    t, v, b = [], [], []
+    for tk in np.arange(0.005, 1.0 + 1e-9, 0.005):
+        sim.advance_to(float(tk))
+        t.append(tk)
+        v.append(probe(sim.stepper, sim.state, np.array([[8.05, 4.05]]))["vy"][0])
+        b.append(sim.row(0.0)["p0_b"])
+    t, v, b = map(np.array, (t, v, b))
+    sel = t >= 0.1
+    _, _, f = spectrum(t[sel], v[sel], detrend_window=0.2)
+    c = 1 / np.sqrt(0.125 * 0.2)
+    f_theory = c / (2 * b[sel].mean())
+    print(f"\nwave frequency {f:.2f}, c/(2b) = {f_theory:.2f}")
+    assert abs(f / f_theory - 1) < 0.15
