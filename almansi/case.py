@@ -112,13 +112,15 @@ class TimeConfig:
 @dataclass(frozen=True)
 class OutputConfig:
     """``[output]``: run directory (relative to the case file's folder), output interval
-    of the time series and shapes, interval of the ParaView fields (0: none), and whether
-    to draw the plots at the end."""
+    of the time series and shapes, interval of the ParaView fields (0: none), whether
+    to draw the plots at the end, and fixed probe points ``[[x, y], ...]`` whose v, p and
+    tau go to ``probes.csv`` at every output time."""
 
     directory: str = field(default="run", metadata=_rule(nonempty=True))
     interval: float = field(default=0.5, metadata=_rule(gt=0.0))
     fields_interval: float = field(default=2.0, metadata=_rule(ge=0.0))
     plots: bool = True
+    probes: tuple[tuple[float, float], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -292,6 +294,10 @@ def _convert(value, hint, rule):
     if type(None) in args:  # optional: absent means None, a given value must be valid
         hint = next(a for a in args if a is not type(None))
         args = typing.get_args(hint)
+    if typing.get_origin(hint) is tuple and len(args) == 2 and args[1] is Ellipsis:
+        if not isinstance(value, list):
+            raise ValueError(f"expected an array, got {_describe(value)}")
+        return tuple(_convert(v, args[0], {}) for v in value)
     if typing.get_origin(hint) is tuple:
         if not isinstance(value, list) or len(value) != len(args):
             raise ValueError(f"expected an array of {len(args)} numbers, got {_describe(value)}")
@@ -380,6 +386,10 @@ def _check_consistency(case: Case) -> None:
         raise CaseError(f"{src}: time.dt_min: must be <= time.dt_max ({case.time.dt_max!r}), "
                         f"got {case.time.dt_min!r}")
     H, L = case.channel.H, case.channel.L
+    for i, (x, y) in enumerate(case.output.probes):
+        if not (0.0 <= x <= L and 0.0 <= y <= H):
+            raise CaseError(f"{src}: output.probes: point {i} ({x!r}, {y!r}) is outside the "
+                            f"channel [0, {L!r}] x [0, {H!r}]")
     for i, p in enumerate(case.particles):
         (x, y), d = p.center, p.diameter
         if not 0.0 <= x < L:

@@ -34,9 +34,10 @@ def particle_diagnostics(mesh, vel_nodes, areas0) -> list[dict]:
     return out
 
 
-def surface_profiles(mesh, stepper, U, k: int = 0) -> dict:
+def surface_profiles(mesh, stepper, U, k: int = 0, sort: bool = True) -> dict:
     """Surface pressure (fluid and solid side) and solid stress against the polar angle
-    theta of each surface vertex about the particle centroid, sorted by theta."""
+    theta of each surface vertex about the particle centroid; sorted by theta, or in
+    the surface loop's order with ``sort=False``."""
     prob = stepper.problem
     s = mesh.surfaces[k]
     _, c = polygon_area_centroid(mesh.vertices[s])
@@ -51,5 +52,5 @@ def surface_profiles(mesh, stepper, U, k: int = 0) -> dict:
         tau = prob.stress.stress(U)
         pos = np.searchsorted(prob.stress.node, s)
         out["tau_xx"], out["tau_xy"], out["tau_yy"] = tau[pos].T
-    order = np.argsort(theta)
+    order = np.argsort(theta) if sort else np.arange(theta.size)
     return {key: np.asarray(v)[order] for key, v in out.items()}

@@ -68,7 +68,7 @@ def read_shapes(path) -> tuple[float, dict[int, np.ndarray]]:
                 continue
             if line.startswith("particle"):
                 continue
-            k, x, y = line.split(",")
+            k, x, y = line.split(",")[:3]
             rows.append((int(k), float(x), float(y)))
     a = np.array(rows, dtype=float).reshape(-1, 3)                # (m, 3)
     loops = {int(k): a[a[:, 0] == k, 1:] for k in np.unique(a[:, 0])}

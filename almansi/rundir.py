@@ -35,7 +35,7 @@ SUMMARY = "summary.json"
 #: Names that ``force`` may remove from an existing run directory.  Anything else in
 #: the directory is left alone.
 KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "shapes", "fields", "plots", "run.pvd",
-                 "last_good_state.npz")
+                 "last_good_state.npz", "probes.csv")
 
 
 class RunDirError(CaseError):
@@ -169,19 +169,21 @@ class RunDirectory:
         atomic_write_text(target, header + case_to_toml(case))
         return target
 
-    def timeseries(self, columns: list[str]) -> "TimeseriesWriter":
-        """Start ``timeseries.csv`` with the given columns.
+    def timeseries(self, columns: list[str], name: str = TIMESERIES) -> "TimeseriesWriter":
+        """Start a CSV time series (default ``timeseries.csv``) with the given columns.
 
         Parameters
         ----------
         columns : list of str
             Column names, in order.
+        name : str
+            File name inside the run directory.
 
         Returns
         -------
         TimeseriesWriter
         """
-        return TimeseriesWriter(self.path / TIMESERIES, columns)
+        return TimeseriesWriter(self.path / name, columns)
 
     def write_summary(self, d: dict) -> pathlib.Path:
         """Write ``summary.json`` atomically (temporary file, then ``os.replace``).

@@ -29,12 +29,13 @@ from .atomic import atomic_write_bytes
 from .case import Case
 from .constitutive import law
 from .couette import startup
-from .diagnostics import particle_columns, particle_diagnostics
+from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
 from .flow import FlowProblem, Solid
 from .linsolve import make_solver
 from .meshgen import case_mesh
 from .newton import NewtonSolver
 from .norms import velocity_errors
+from .probes import probe
 from .shape import polygon_area_centroid
 from .remesh import needs_remesh, project_state, remesh
 from .stepper import State, Stepper, StepRejected
@@ -249,16 +250,38 @@ class Simulation:
         return BASE_COLUMNS + particle_columns(len(self.case.particles))
 
 
+SHAPE_COLUMNS = ("particle", "x", "y", "theta", "p_fluid", "p_solid", "tau_xx", "tau_xy",
+                 "tau_yy")
+
+
 def _write_shapes(rundir, index: int, sim: Simulation) -> None:
-    mesh = sim.problem.mesh
+    """Surface nodes of every particle with the surface pressure on both sides and the
+    solid stress (solid side), in loop order: ``shapes/shape_NNNNN.csv``."""
+    mesh = sim.stepper.mesh_at(sim.state)
     if not mesh.surfaces:
         return
     d = rundir.path / "shapes"
     d.mkdir(exist_ok=True)
-    rows = [f"{k},{x:.17g},{y:.17g}" for k, s in enumerate(mesh.surfaces)
-            for x, y in sim.state.X[s]]
+    rows = []
+    for k, s in enumerate(mesh.surfaces):
+        prof = surface_profiles(mesh, sim.stepper, sim.state.U, k, sort=False)
+        cols = np.column_stack([mesh.vertices[s]] + [prof[c] for c in SHAPE_COLUMNS[3:]])
+        rows += [f"{k}," + ",".join(f"{v:.17g}" for v in r) for r in cols]
     (d / f"shape_{index:05d}.csv").write_text(
-        f"# t = {sim.state.t:.17g}\nparticle,x,y\n" + "\n".join(rows) + "\n")
+        f"# t = {sim.state.t:.17g}\n" + ",".join(SHAPE_COLUMNS) + "\n" + "\n".join(rows) + "\n")
+
+
+def _probe_columns(case: Case) -> list[str]:
+    return ["time"] + [f"q{k}_{c}" for k in range(len(case.output.probes))
+                       for c in ("vx", "vy", "p", "txx", "txy", "tyy")]
+
+
+def _probe_row(sim: Simulation) -> dict:
+    vals = probe(sim.stepper, sim.state, np.array(sim.case.output.probes, float))
+    row = {"time": sim.state.t}
+    for k in range(len(sim.case.output.probes)):
+        row.update({f"q{k}_{c}": vals[c][k] for c in ("vx", "vy", "p", "txx", "txy", "tyy")})
+    return row
 
 
 def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
@@ -301,6 +324,7 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     if case.output.fields_interval > 0:
         _write_fields(rundir, sim, pvd, 0)
         n_fields = 1
+    probes = rundir.timeseries(_probe_columns(case), name="probes.csv") if case.output.probes else None
     with rundir.timeseries(sim.columns()) as ts:
         index = 0
         try:
@@ -313,6 +337,8 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                 row = sim.row(wall0)
                 ts.append(row)
                 _write_shapes(rundir, index, sim)
+                if probes is not None:
+                    probes.append(_probe_row(sim))
                 index += 1
                 # fields at the first output time at or after each multiple of the interval
                 fi = case.output.fields_interval
@@ -333,6 +359,8 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
             if case.output.fields_interval > 0:
                 _write_fields(rundir, sim, pvd, n_fields)
             message += f" (last good state at t = {sim.state.t:.6g} in last_good_state.npz)"
+    if probes is not None:
+        probes.close()
     final = sim.row(wall0)
     particles = [{key: final[f"p{k}_{key}"] for key in
                   ("x", "y", "u", "v", "a", "b", "phi", "D", "area", "area_error")}

@@ -309,6 +309,14 @@ BAD = [
      "unknown time scheme 'bdf22' (valid: bdf2, bdf1); did you mean 'bdf2'?"),
     ("unknown-linear", '[solver]\nlinear = "superl"\n', "solver.linear",
      "unknown linear solver 'superl' (valid: superlu, pardiso); did you mean 'superlu'?"),
+    ("unknown-geometry", '[solver]\ngeometry = "implicitt"\n', "solver.geometry",
+     "did you mean 'implicit'?"),
+    ("probe-outside", "[output]\nprobes = [[1.0, 9.0]]\n", "output.probes", "outside the channel"),
+    ("probe-shape", "[output]\nprobes = [[1.0]]\n", "output.probes", "expected an array of 2"),
+    ("adaptive-not-bool", "[time]\nadaptive = 1\n", "time.adaptive", "expected true or false"),
+    ("dt-min-above-max", "[time]\ndt_min = 0.5\ndt_max = 0.1\n", "time.dt_min",
+     "must be <= time.dt_max"),
+    ("stop-time-zero", "[channel]\nstop_time = 0\n", "channel.stop_time", "must be > 0"),
 ]
 
 

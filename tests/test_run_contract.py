@@ -27,6 +27,7 @@ dt = 0.01
 [output]
 interval = 0.1
 fields_interval = 0.25
+probes = [[4.0, 2.0], [1.0, 1.0]]
 """
 
 
@@ -48,7 +49,15 @@ def test_run_writes_the_contract(tmp_path):
     assert s["status"] == "completed" and s["final_time"] == 0.5
     assert len(s["particles"]) == 1 and 0 < s["particles"][0]["D"] < 0.2
     assert (run / "case.resolved.toml").read_text().startswith("# almansi")
-    assert len(list((run / "shapes").glob("shape_*.csv"))) == 5
+    shapes = sorted((run / "shapes").glob("shape_*.csv"))
+    assert len(shapes) == 5
+    lines = shapes[-1].read_text().splitlines()
+    assert lines[1] == "particle,x,y,theta,p_fluid,p_solid,tau_xx,tau_xy,tau_yy"
+    assert len(lines) == 2 + 24 and all(np.isfinite(float(v)) for v in lines[2].split(","))
+    pr = read_timeseries(run / "probes.csv")
+    assert np.allclose(pr["time"], ts["time"])
+    assert np.all(np.abs(pr["q0_vx"]) < 0.05)          # the particle centre is near rest
+    assert np.all(pr["q1_txx"] == 0.0)                 # a fluid point has no solid stress
     assert len(list((run / "fields").glob("*.vtu"))) == 3          # t = 0, 0.25, 0.5
     assert "fields_00002.vtu" in (run / "run.pvd").read_text()
     assert (run / "plots" / "deformation.png").stat().st_size > 1000
