@@ -181,3 +181,13 @@ def test_elastic_waves_in_the_transient():
     f_theory = c / (2 * b[sel].mean())
     print(f"\nwave frequency {f:.2f}, c/(2b) = {f_theory:.2f}")
     assert abs(f / f_theory - 1) < 0.15
+
+
+def test_implicit_and_predicted_geometry_agree():
+    """The mesh position inside Newton (implicit) and the extrapolated geometry
+    (predicted, default) are two second-order treatments of the same step."""
+    _, a = _run(_case(t_end=2.0))
+    _, b = _run(_case(t_end=2.0, solver=dict(geometry="implicit", newton_max_iter=40)))
+    print(f"\nD(2): predicted {a['p0_D'][-1]:.5f}, implicit {b['p0_D'][-1]:.5f}")
+    assert abs(a["p0_D"][-1] - b["p0_D"][-1]) < 0.005 * a["p0_D"][-1]
+    assert abs(b["p0_area_error"][-1]) < 1e-3
