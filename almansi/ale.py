@@ -79,6 +79,11 @@ class MeshMotion:
         self.bound = np.flatnonzero(fixed)
         self._lu = None
 
+    @property
+    def ready(self) -> bool:
+        """Whether an operator has been factored."""
+        return self._lu is not None
+
     def refactor(self, mesh: Mesh) -> None:
         """Build and factor the k = 1/area Laplacian on the current geometry."""
         v, t = mesh.vertices, mesh.triangles

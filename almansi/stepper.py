@@ -37,8 +37,6 @@ from .registry import GEOMETRY_MODES
 from .timeschemes import scheme
 
 
-
-
 class StepRejected(RuntimeError):
     """The step could not be taken at this size (state unchanged)."""
 
@@ -120,7 +118,8 @@ class Stepper:
         else:
             Xn = state.X
             Xp = Xn if state.X_prev is None else state.X_prev
-            if state.step % self.refactor_every == 0 or self.motion._lu is None:
+            # the k = 1/area Laplacian changes slowly: refresh it every few steps
+            if state.step % self.refactor_every == 0 or not self.motion.ready:
                 self.motion.refactor(topo.with_vertices(Xn))
 
             def positions(V, X):
