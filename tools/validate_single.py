@@ -150,6 +150,9 @@ def main(argv=None):
     failed = [r for r in conv_r + sweep_r if "failed" in r and r.get("failed")]
     for r in failed:
         out.append(f"- Ca = {r['Ca']}, Re = {r['Re']}, {r['n']} nodes: FAILED: {r['failed']}")
+    if failed:
+        out.append("  (known gap: the solid stress blows up locally at surface nodes near the "
+                   "tips once D ~ 0.48; remeshing and SUPG only delay it)")
     out += ["", "## Table 1: Ca = 0.004, Re = 0.125 (solid side of the surface)", "",
             f"- max |tau_xx + tau_yy| = {t1['trace']:.4f} (target < 0.03)",
             f"- mean tau_xy = {t1['txy']:.4f} (target 2 +- 5%)",
