@@ -117,21 +117,26 @@ def _ellipse_points(fit, n: int = 200) -> np.ndarray:
     return np.stack([fit.center[0] + c * x - sn * y, fit.center[1] + sn * x + c * y], axis=1)
 
 
-def _deformation(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
+def _two_panels(ts: dict, n_p: int, top: tuple, bottom: tuple,
+                out: pathlib.Path) -> pathlib.Path:
+    """Two stacked axes against time, one line per particle; ``top``/``bottom`` are
+    (column suffix, axis label)."""
     fig = Figure(figsize=(7, 6))
-    ax_d, ax_p = fig.subplots(2, 1, sharex=True)
+    axes = fig.subplots(2, 1, sharex=True)
     t = ts["time"]
-    for k in range(n_p):
-        ax_d.plot(t, ts[f"p{k}_D"], label=f"particle {k}")
-        ax_p.plot(t, ts[f"p{k}_phi"], label=f"particle {k}")
-    ax_d.set_ylabel("D = (a - b) / (a + b)")
-    ax_p.set_ylabel("phi [deg]")
-    ax_p.set_xlabel("t")
-    for ax in (ax_d, ax_p):
+    for ax, (col, label) in zip(axes, (top, bottom)):
+        for k in range(n_p):
+            ax.plot(t, ts[f"p{k}_{col}"], label=f"particle {k}")
+        ax.set_ylabel(label)
         ax.grid(True, alpha=0.3)
-    ax_d.legend(loc="best", fontsize="small")
+    axes[1].set_xlabel("t")
+    axes[0].legend(loc="best", fontsize="small")
     fig.tight_layout()
     return _save(fig, out)
+
+
+def _deformation(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
+    return _two_panels(ts, n_p, ("D", "D = (a - b) / (a + b)"), ("phi", "phi [deg]"), out)
 
 
 def _shapes(files: list[pathlib.Path], out: pathlib.Path) -> pathlib.Path:
@@ -163,20 +168,7 @@ def _shapes(files: list[pathlib.Path], out: pathlib.Path) -> pathlib.Path:
 
 
 def _trajectories(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
-    fig = Figure(figsize=(7, 6))
-    ax_x, ax_y = fig.subplots(2, 1, sharex=True)
-    t = ts["time"]
-    for k in range(n_p):
-        ax_x.plot(t, ts[f"p{k}_x"], label=f"particle {k}")
-        ax_y.plot(t, ts[f"p{k}_y"], label=f"particle {k}")
-    ax_x.set_ylabel("x")
-    ax_y.set_ylabel("y")
-    ax_y.set_xlabel("t")
-    for ax in (ax_x, ax_y):
-        ax.grid(True, alpha=0.3)
-    ax_x.legend(loc="best", fontsize="small")
-    fig.tight_layout()
-    return _save(fig, out)
+    return _two_panels(ts, n_p, ("x", "x"), ("y", "y"), out)
 
 
 def _couette(ts: dict, out: pathlib.Path) -> pathlib.Path:
