@@ -19,8 +19,10 @@ def startup(y, t: float, H: float, Re: float, s: float = 1.0, n_terms: int = 400
     """Start-up Couette velocity u(y, t); the steady profile when Re = 0 or t large."""
     y = np.asarray(y, float)
     u = steady(y, H, s)
-    if Re == 0 or t <= 0:
-        return u if t > 0 or Re == 0 else np.zeros_like(y)
+    if Re == 0:
+        return u
+    if t <= 0:
+        return np.zeros_like(y)
     n = np.arange(2, 2 * n_terms + 1, 2, dtype=float)
     decay = np.exp(-(n * np.pi) ** 2 * t / (Re * H * H))
     keep = decay > 1e-17

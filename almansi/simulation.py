@@ -68,8 +68,8 @@ def build_problem(case: Case, mesh=None) -> FlowProblem:
     return FlowProblem(mesh, case.flow.Re, wall_velocity=wall, solid=solid)
 
 
-def event_times(case: Case) -> np.ndarray:
-    """Output times, and the wall stop time, in order (t_end included)."""
+def output_times(case: Case) -> np.ndarray:
+    """Output times in order: every ``output.interval``, and ``t_end``."""
     n = int(math.floor(case.time.t_end / case.output.interval + 1e-9))
     t = list(case.output.interval * np.arange(1, n + 1))
     if not t or t[-1] < case.time.t_end * (1 - 1e-12):
@@ -311,11 +311,11 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     wall0 = _time.perf_counter()
     rundir.write_resolved(case)
     sim = Simulation(case)
-    events = list(event_times(case))
+    outputs = output_times(case).tolist()
     stop = case.channel.stop_time
-    if stop is not None and stop < case.time.t_end:
-        events = sorted(set(events) | {stop})
-    outputs = set(event_times(case).tolist())
+    events = sorted(set(outputs) | {stop}) if stop is not None and stop < case.time.t_end \
+        else outputs
+    outputs = set(outputs)
     max_area_err = 0.0
     status, message = "completed", ""
     from .vtk import PvdCollection
