@@ -10,8 +10,11 @@ with v_m = 0 on the walls and on the periodic sides, and on every particle surfa
 
 so the mesh follows the surface normally and translates with the particle but does not
 rotate with the tank-treading material.  A tangential velocity with zero mean relaxes
-the surface nodes towards equal arc-length spacing (``relax_time``; 0 turns it off), so
-the tips of an elongated particle keep their resolution.  Edges stay straight: a midpoint moves with the
+the surface nodes towards the spacing that equidistributes ``int ds / h(s)``
+(``relax_time``; 0 turns it off), h the target spacing: the base spacing, refined in
+narrow gaps to (gap / gap_elements) (:func:`~almansi.gaps.surface_targets`).  Away from
+gaps this is equal arc-length spacing, so the tips of an elongated particle keep their
+resolution; near a closing gap the nodes gather into it.  Edges stay straight: a midpoint moves with the
 mean of its two vertices.  Positions follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
@@ -24,6 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .gaps import surface_targets
 from .mesh import Mesh, signed_areas
 
 
@@ -63,9 +67,12 @@ def surface_flux(mesh: Mesh, k: int, vel_nodes: np.ndarray) -> float:
 class MeshMotion:
     """Mesh-velocity solver on one mesh topology (factor once per geometry update)."""
 
-    def __init__(self, mesh: Mesh, relax_time: float = 0.25):
+    def __init__(self, mesh: Mesh, relax_time: float = 0.25, base_spacing=None,
+                 gap_elements: float = 0.0):
         self.topology = mesh
         self.relax_time = relax_time
+        self.base_spacing = base_spacing
+        self.gap_elements = gap_elements
         n_v = mesh.vertices.shape[0]
         x = mesh.vertices[:, 0]
         tol = 1e-9 * max(mesh.L, mesh.H)
@@ -112,6 +119,7 @@ class MeshMotion:
         two agree, so the surface conserves the particle's area as the solid does.
         """
         V = particle_mean_velocity(mesh, vel_nodes)
+        targets = self._targets(mesh)
         out = []
         for k, s in enumerate(mesh.surfaces):
             P = mesh.vertices[s]
@@ -122,20 +130,32 @@ class MeshMotion:
             un += (flux - np.sum(half_chord * un)) / np.sum(half_chord)
             w = V[k] + un[:, None] * n
             if self.relax_time > 0:
-                w += self._spacing_velocity(P, n)
+                h = None if targets is None else targets[k]
+                w += self._spacing_velocity(P, n, h)
             out.append(w)
         return np.vstack(out) if out else np.zeros((0, 2))
 
-    def _spacing_velocity(self, P: np.ndarray, n: np.ndarray) -> np.ndarray:
-        """Tangential velocity that relaxes the surface nodes towards equal arc-length
-        spacing over ``relax_time`` with no net rotation of the node set.  Tangential
-        motion leaves the shape and (to first order) the polygon area unchanged; it only
-        keeps the surface resolution from collecting on the flanks while the tips of an
-        elongated particle empty."""
-        seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg[:-1])])
-        target = np.arange(P.shape[0]) * (seg.sum() / P.shape[0])
-        off = s - target
+    def _targets(self, mesh: Mesh):
+        """Target spacing at the surface nodes, or None for equal spacing."""
+        if self.base_spacing is None or self.gap_elements <= 0 or self.relax_time <= 0:
+            return None
+        polys = [mesh.vertices[s] for s in mesh.surfaces]
+        return surface_targets(polys, mesh.L, mesh.H, self.gap_elements, self.base_spacing)
+
+    def _spacing_velocity(self, P: np.ndarray, n: np.ndarray, h=None) -> np.ndarray:
+        """Tangential velocity that relaxes the surface nodes over ``relax_time``
+        towards equidistribution of ``int ds / h`` (``h (n_s,)`` the target spacing at
+        the nodes; None: equal arc length), with no net rotation of the node set.
+        Tangential motion leaves the shape and (to first order) the polygon area
+        unchanged; it only keeps the surface resolution from collecting on the flanks
+        while the tips of an elongated particle empty."""
+        seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)          # edge i -> i+1
+        if h is None:
+            h = np.ones(P.shape[0])
+        h_edge = 0.5 * (h + np.roll(h, -1))
+        m = np.concatenate([[0.0], np.cumsum(seg[:-1] / h_edge[:-1])])
+        target = np.arange(P.shape[0]) * (np.sum(seg / h_edge) / P.shape[0])
+        off = (m - target) * h                                        # arc length
         off -= off.mean()
         tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
         return -(off / self.relax_time)[:, None] * tangent

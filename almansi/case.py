@@ -83,7 +83,10 @@ class MeshConfig:
     choose; ``surface_relax`` is the time over which surface nodes slide back to equal
     spacing (0: they only move normally); the mesh is regenerated when its smallest angle
     falls below ``remesh_min_angle`` (degrees) or its radius ratio below
-    ``remesh_radius_ratio`` (0 and 0: never)."""
+    ``remesh_radius_ratio`` (0 and 0: never).  Narrow gaps between particles, or between
+    a particle and a wall, get at least ``gap_elements`` elements across (0: no gap
+    refinement); a gap thinner than ``min_gap`` diameters (of the smaller particle)
+    stops the run."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -92,6 +95,8 @@ class MeshConfig:
     surface_relax: float = field(default=0.25, metadata=_rule(ge=0.0))
     remesh_min_angle: float = field(default=15.0, metadata=_rule(ge=0.0))
     remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
+    gap_elements: float = field(default=4.0, metadata=_rule(ge=0.0))
+    min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 For particle k with surface polygon P_k: least-squares ellipse (center, a, b, phi,
 D = (a - b)/(a + b)), second-moment ellipse (D and phi), polygon area and its relative
-change 1 - A/A0, centroid and area-averaged velocity.
+change 1 - A/A0, centroid and area-averaged velocity.  The centroid is reported wrapped
+into the period (``x`` in [0, L)) and unwrapped (``x_unwrapped``: continuous in time
+across the periodic ends, starting from the case's center).
 """
 from __future__ import annotations
 
@@ -11,7 +13,7 @@ import numpy as np
 from .ale import particle_mean_velocity
 from .shape import fit_ellipse, moment_ellipse, polygon_area_centroid
 
-PARTICLE_COLUMNS = ("x", "y", "u", "v", "a", "b", "phi", "D", "D_moment", "phi_moment",
+PARTICLE_COLUMNS = ("x", "x_unwrapped", "y", "u", "v", "a", "b", "phi", "D", "D_moment", "phi_moment",
                     "area", "area_error")
 
 
@@ -19,8 +21,9 @@ def particle_columns(n_particles: int) -> list[str]:
     return [f"p{k}_{c}" for k in range(n_particles) for c in PARTICLE_COLUMNS]
 
 
-def particle_diagnostics(mesh, vel_nodes, areas0) -> list[dict]:
-    """One dict of :data:`PARTICLE_COLUMNS` per particle on the (moved) mesh."""
+def particle_diagnostics(mesh, vel_nodes, areas0, wraps=None) -> list[dict]:
+    """One dict of :data:`PARTICLE_COLUMNS` per particle on the (moved) mesh;
+    ``wraps (n_particles,)`` int: periods to add to the mesh x for the unwrapped one."""
     V = particle_mean_velocity(mesh, vel_nodes) if mesh.n_particles else np.zeros((0, 2))
     out = []
     for k, s in enumerate(mesh.surfaces):
@@ -28,7 +31,8 @@ def particle_diagnostics(mesh, vel_nodes, areas0) -> list[dict]:
         A, c = polygon_area_centroid(P)
         f = fit_ellipse(P)
         mo = moment_ellipse(P)
-        out.append(dict(x=c[0], y=c[1], u=V[k, 0], v=V[k, 1], a=f.a, b=f.b, phi=f.phi,
+        xu = c[0] + (0 if wraps is None else int(wraps[k])) * mesh.L
+        out.append(dict(x=float(np.mod(c[0], mesh.L)), x_unwrapped=xu, y=c[1], u=V[k, 0], v=V[k, 1], a=f.a, b=f.b, phi=f.phi,
                         D=f.D, D_moment=mo.D, phi_moment=mo.phi, area=A,
                         area_error=1.0 - A / areas0[k]))
     return out

@@ -8,7 +8,10 @@ for periodicity.  Element size is graded from the surface spacing of each partic
 
     h(x) = min(h_far, min_k (h_k + g * dist(x, surface_k))),   h_k = pi d_k / n_k,
 
-by refining with per-triangle area bounds ``sqrt(3)/4 h^2`` until they hold.
+and bounded in narrow gaps by ``h_gap`` (:mod:`almansi.gaps`), which puts
+``gap_elements`` elements across every gap between particles (and their periodic
+images) or between a particle and a wall.  The bound is met by refining with
+per-triangle area bounds ``sqrt(3)/4 h^2`` until they hold.
 """
 from __future__ import annotations
 
@@ -17,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 import triangle as tr
 
+from .gaps import SurfaceDistance, choose_cut, gap_size, wrap_into
 from .mesh import Mesh, build_mesh
 
 
@@ -38,20 +42,26 @@ class ParticleShape:
 
     @property
     def spacing(self) -> float:
+        """Typical node spacing: the median edge length."""
         d = np.diff(np.vstack([self.points, self.points[:1]]), axis=0)
-        return float(np.mean(np.linalg.norm(d, axis=1)))
+        return float(np.median(np.linalg.norm(d, axis=1)))
 
 
-def _size_function(shapes, h_far, grading):
-    """Return h(points (m, 2)) -> (m,) from the distance to each particle's nodes."""
+def _size_function(shapes, h_far, grading, L, H, gap_elements):
+    """Return h(points (m, 2)) -> (m,): graded from each surface's typical spacing
+    (the median edge, so a locally refined gap does not refine the whole particle) and
+    bounded by the gap size."""
+    dist = SurfaceDistance([s.points for s in shapes], L)
+    base = np.array([s.spacing for s in shapes])
+    h_gap = gap_size([s.points for s in shapes], L, H, gap_elements)
+
     def h(p):
+        p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
         out = np.full(p.shape[0], h_far)
-        for s in shapes:
-            # distance to the polygon's vertices is a close enough proxy at this spacing
-            d = np.sqrt(((p[:, None, :] - s.points[None, ::max(1, len(s.points) // 64), :]) ** 2)
-                        .sum(-1)).min(1)
-            d = np.maximum(d - 0.0, 0.0)
-            out = np.minimum(out, s.spacing + grading * d)
+        if shapes:
+            d = dist.all(p).reshape(p.shape[0], len(shapes), 3).min(axis=2)  # (m, n_k)
+            out = np.minimum(out, (base[None, :] + grading * d).min(axis=1))
+            out = np.minimum(out, np.maximum(h_gap(p), 1e-6 * h_far))
         return out
     return h
 
@@ -67,7 +77,7 @@ def _graded_nodes(a: float, b: float, hfun, n_sample: int = 4001) -> np.ndarray:
 
 def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: float = 0.25,
                  wall_size: float | None = None, x0: float = 0.0, min_angle: float = 28.0,
-                 max_passes: int = 8) -> Mesh:
+                 max_passes: int = 8, gap_elements: float = 4.0) -> Mesh:
     """Mesh the periodic channel with the given particle shapes.
 
     Parameters
@@ -78,6 +88,8 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
     far_size : element size far from every particle.
     grading : growth of the element size with distance from a surface.
     wall_size : element size along the walls (default ``far_size``).
+    x0 : position of the periodic cut (the channel is ``[x0, x0 + L] x [0, H]``).
+    gap_elements : elements across the thinnest gap (0: no gap refinement).
     """
     shapes = list(shapes)
     for k, s in enumerate(shapes):
@@ -86,7 +98,7 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
             raise MeshError(f"particle {k} crosses a wall")
         if p[:, 0].min() <= x0 or p[:, 0].max() >= x0 + L:
             raise MeshError(f"particle {k} crosses the periodic cut x = {x0:g}")
-    hfun = _size_function(shapes, far_size, grading)
+    hfun = _size_function(shapes, far_size, grading, L, H, gap_elements)
     hw = far_size if wall_size is None else wall_size
 
     def along(points):
@@ -150,8 +162,20 @@ def case_shapes(case) -> list[ParticleShape]:
             for p in case.particles]
 
 
+def initial_cut(case) -> float:
+    """The periodic cut of a case's first mesh: x = 0 unless a particle lies across it,
+    else the middle of the widest x-interval free of particles."""
+    shapes = case_shapes(case)
+    return choose_cut([s.points for s in shapes], case.channel.L, 0.0,
+                      keep_if=0.05 * min(p.diameter for p in case.particles)) if shapes else 0.0
+
+
 def case_mesh(case) -> Mesh:
-    """The initial mesh of a case."""
+    """The initial mesh of a case, its particles wrapped into the channel of the cut
+    chosen by :func:`initial_cut`."""
     c, m = case.channel, case.mesh
-    return channel_mesh(c.L, c.H, case_shapes(case), far_size=m.far_size,
-                        grading=m.grading, wall_size=m.wall_size)
+    x0 = initial_cut(case)
+    pts, _ = wrap_into([s.points for s in case_shapes(case)], x0, c.L)
+    return channel_mesh(c.L, c.H, [ParticleShape(P) for P in pts], far_size=m.far_size,
+                        grading=m.grading, wall_size=m.wall_size, x0=x0,
+                        gap_elements=m.gap_elements)

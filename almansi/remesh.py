@@ -1,46 +1,57 @@
 """Regenerating the mesh when ALE motion has spoiled it, and projecting the state.
 
-A new mesh is made by :func:`~almansi.meshgen.channel_mesh` from the *current* particle
-surfaces: each surface polygon (its vertices at the state's positions, in loop order) is
-given to the mesher, which keeps those nodes exactly, so the surface nodes, the surface
-edges and therefore the particle shapes are unchanged by a remesh.  The channel (L, H,
-x0) is the same.
+A remesh has three parts.
 
-:func:`project_state` carries the unknowns over to the new mesh by interpolation on the
-old mesh at its current vertex positions:
+1. *The plan* (:func:`plan_remesh`): where the periodic cut goes and what the particle
+   surfaces are.  The cut x = x0 stays unless a surface node has come within
+   ``cut_clearance`` of it; then it moves to the middle of the widest x-interval free of
+   particles (:func:`~almansi.gaps.choose_cut`), and each surface is shifted by a whole
+   period into the new channel ``[x0, x0 + L]``.  A surface keeps its nodes exactly
+   unless their spacing has drifted from its target (the base spacing, refined in
+   narrow gaps, :func:`~almansi.gaps.surface_targets`); then it is redistributed along a
+   spline at the target spacing with its area kept (:mod:`almansi.resample`).
+2. *The mesh* (:func:`remesh`): :func:`~almansi.meshgen.channel_mesh` from the planned
+   surfaces, which the mesher keeps exactly, graded and refined in the gaps.
+3. *The projection* (:class:`Projector`): each new node is located in the old mesh at
+   its current vertex positions (after wrapping it into the old channel):
 
-* velocity (P2, continuous): P2 interpolation at every new P2 node, in whatever
-  triangle contains it (one value per periodic velocity DOF);
-* pressure (P1 per region, discontinuous at surfaces): each new pressure DOF, a
-  (vertex, region) pair, by P1 interpolation inside old triangles of the *same* region,
-  so the jump at a surface is kept;
-* solid stress (P2 inside each particle): each new stress node by P2 interpolation
-  inside old triangles of the same particle.
+   * velocity (P2, continuous): P2 interpolation, one value per periodic DOF;
+   * pressure (P1 per region, discontinuous at surfaces): inside old triangles of the
+     *same* region, so the jump at a surface is kept;
+   * solid stress (P2 inside each particle): inside old triangles of the same particle,
+     so it is never smeared across the interface.
 
-Nodes that coincide with old ones, the kept surface vertices and the midpoints of the kept
-surface edges, take the old values exactly (velocity, the pressure on each side, the
-stress), by index rather than by location.  Fields that are P2 (velocity, stress) or
-region-wise P1 (pressure) polynomials are reproduced to round-off.  P1 interpolation
-creates no new extrema but smooths; P2 interpolation is not bounded by the nodal values,
-so many remeshes back and forth between the *same* two meshes can amplify mesh-scale
-noise.  Remeshes after motion give meshes that differ, and there the error stays small
-(tests/test_remesh.py: 100 cycles).
+   Kept surface vertices and midpoints take the old values exactly, by index.  Fields
+   that are P2 (velocity, stress) or region-wise P1 (pressure) polynomials are
+   reproduced to round-off.
 
-The projected vector is a state on the new mesh at the same time; the time history
-(``U_prev``, ``X_prev``, ``dt_prev``) is not projected, so the caller restarts the time
-scheme after a remesh (a one-step start, as at t = 0).  Dirichlet values are not
+Every time level the schemes keep is projected with the same interpolation weights: a
+level ``(U_j, X_j)`` of the old mesh becomes ``U_j`` interpolated as above and
+``X_j' = X' + I(X_j - X)``, the old mesh's displacement from that level interpolated
+(P1) to the new vertices.  The new mesh then moves, between the levels, with the motion
+of the old one, so ``a0 x^{n+1} + a1 x^n + a2 x^{n-1}`` and the values at the mesh
+nodes stay consistent and BDF2 continues across a remesh without a restart.
+
+P1 interpolation creates no new extrema but smooths; P2 interpolation is not bounded by
+the nodal values, so many remeshes back and forth between the *same* two meshes can
+amplify mesh-scale noise.  Remeshes after motion give meshes that differ, and there the
+error stays small (tests/test_remesh.py: 100 cycles).  Dirichlet values are not
 re-imposed: the caller applies ``new_problem.impose(U, t)``.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+
 from .elements import p2_values
+from .gaps import choose_cut, surface_targets, wrap_into
 from .flow import FlowProblem
 from .kernels.locate import TriangleLocator
 from .mesh import Mesh, build_mesh, signed_areas
 from .meshgen import ParticleShape, channel_mesh
 from .quality import min_angles, radius_ratios
+from .resample import resample_polygon, spacing_needs_resample
 
 
 def needs_remesh(mesh: Mesh, min_angle: float = 15.0,
@@ -69,32 +80,78 @@ def needs_remesh(mesh: Mesh, min_angle: float = 15.0,
     return False, ""
 
 
+@dataclass(frozen=True)
+class RemeshPlan:
+    """What a remesh builds: the cut, the surfaces, and how they relate to the old ones."""
+    x0: float
+    polygons: tuple                 # per particle: (n_k, 2) surface in the new channel
+    shifts: np.ndarray              # (n_particles,) int: new = old - shifts[k] * L
+    kept: tuple                     # per particle: whether its old nodes are kept
+    reason: str = ""
+
+
+def plan_remesh(mesh: Mesh, base_spacing, gap_elements: float = 4.0,
+                cut_clearance: float = 0.0, resample: bool = True) -> RemeshPlan:
+    """Plan a remesh of ``mesh`` (at its current vertex positions).
+
+    Parameters
+    ----------
+    mesh : the moved mesh.
+    base_spacing : per particle, the surface node spacing away from gaps.
+    gap_elements : elements across the thinnest gap (0: no gap refinement).
+    cut_clearance : move the periodic cut when a surface node is closer than this.
+    resample : whether surfaces whose spacing has drifted are redistributed.
+    """
+    polys = [mesh.vertices[s].copy() for s in mesh.surfaces]
+    x0 = choose_cut(polys, mesh.L, mesh.x0, keep_if=cut_clearance)
+    polys, shifts = wrap_into(polys, x0, mesh.L)
+    why = [] if x0 == mesh.x0 else [f"periodic cut moved to x = {x0:.4g}"]
+    kept = [True] * len(polys)
+    if resample and polys:
+        targets = surface_targets(polys, mesh.L, mesh.H, gap_elements, base_spacing)
+        for k, (P, h) in enumerate(zip(polys, targets)):
+            bad, reason = spacing_needs_resample(P, h)
+            if bad:
+                polys[k] = resample_polygon(P, h, n_min=16)
+                kept[k] = False
+                why.append(f"surface {k} redistributed ({reason}; {P.shape[0]} -> "
+                           f"{polys[k].shape[0]} nodes)")
+    return RemeshPlan(x0=float(x0), polygons=tuple(polys), shifts=shifts, kept=tuple(kept),
+                      reason="; ".join(why))
+
+
 def remesh(problem: FlowProblem, state, far_size: float, grading: float,
-           wall_size: float | None = None) -> Mesh:
+           wall_size: float | None = None, plan: RemeshPlan | None = None,
+           gap_elements: float = 4.0) -> Mesh:
     """A fresh mesh of the channel around the current particle surfaces.
 
     Parameters
     ----------
     problem : the problem of the current mesh (for its topology and channel).
     state : the current :class:`~almansi.stepper.State` (vertex positions ``X``).
-    far_size, grading, wall_size : element sizes, as in
+    far_size, grading, wall_size, gap_elements : element sizes, as in
         :func:`~almansi.meshgen.channel_mesh`.
+    plan : the :class:`RemeshPlan` (default: same cut, every surface kept).
 
     Returns
     -------
-    Mesh whose surface k has the same vertices, in the same order, as the current one.
+    Mesh whose surface k is ``plan.polygons[k]``, node for node.
     """
     mesh = problem.mesh
     X = np.asarray(state.X, dtype=np.float64)                 # (n_v, 2)
-    shapes = [ParticleShape(X[s].copy()) for s in mesh.surfaces]
+    if plan is None:
+        plan = RemeshPlan(x0=mesh.x0, polygons=tuple(X[s].copy() for s in mesh.surfaces),
+                          shifts=np.zeros(mesh.n_particles, dtype=np.int64),
+                          kept=(True,) * mesh.n_particles)
+    shapes = [ParticleShape(np.asarray(P, dtype=np.float64)) for P in plan.polygons]
     new = channel_mesh(mesh.L, mesh.H, shapes, far_size=far_size, grading=grading,
-                       wall_size=wall_size, x0=mesh.x0)
+                       wall_size=wall_size, x0=plan.x0, gap_elements=gap_elements)
     # the mesher keeps input nodes; make the copies bit-identical regardless
     v = new.vertices
-    if any(not np.array_equal(v[sn], X[so]) for sn, so in zip(new.surfaces, mesh.surfaces)):
+    if any(not np.array_equal(v[sn], s.points) for sn, s in zip(new.surfaces, shapes)):
         v = v.copy()
-        for sn, so in zip(new.surfaces, mesh.surfaces):
-            v[sn] = X[so]
+        for sn, s in zip(new.surfaces, shapes):
+            v[sn] = s.points
         new = build_mesh(v, new.triangles, new.region, new.surfaces, new.L, new.H, new.x0)
     return new
 
@@ -121,86 +178,152 @@ def _node_to_stress(mesh: Mesh, stress_node: np.ndarray) -> np.ndarray:
     return out
 
 
-def _surface_pairs(old: Mesh, new: Mesh):
-    """Per particle: (old nodes, new nodes) of the kept surface vertices and midpoints."""
+def _surface_pairs(old: Mesh, new: Mesh, kept):
+    """Per kept particle: (old nodes, new nodes) of its surface vertices and midpoints."""
     pairs = []
     for k in range(old.n_particles):
+        if not kept[k]:
+            continue
         so, sn = old.surfaces[k], new.surfaces[k]
         if so.size != sn.size:
             raise ValueError(f"surface {k} has {sn.size} nodes on the new mesh, {so.size} before")
-        pairs.append((np.concatenate([so, old.surface_mid[k]]),
+        pairs.append((k, np.concatenate([so, old.surface_mid[k]]),
                       np.concatenate([sn, new.surface_mid[k]])))
     return pairs
 
 
 # ---------------------------------------------------------------------- projection
-def project_state(old_problem: FlowProblem, state, new_problem: FlowProblem) -> np.ndarray:
-    """Interpolate a state's unknowns onto a new mesh.
+class Projector:
+    """Interpolation of unknowns and vertex levels from an old mesh onto a new one.
+
+    The weights are computed once (at the old mesh's current vertices ``X``) and applied
+    to every time level (module docstring).
 
     Parameters
     ----------
     old_problem : problem of the mesh the state lives on.
-    state : the :class:`~almansi.stepper.State`; the old mesh is taken at ``state.X``.
-    new_problem : problem on the new mesh (same particles, surfaces kept).
+    X : ``(n_v_old, 2)`` current vertex positions of the old mesh.
+    new_problem : problem on the new mesh (same particles).
+    plan : the :class:`RemeshPlan` the new mesh was built from (default: nothing
+        shifted, every surface kept).
+    """
+
+    def __init__(self, old_problem: FlowProblem, X: np.ndarray, new_problem: FlowProblem,
+                 plan: RemeshPlan | None = None):
+        self.old_problem, self.new_problem = old_problem, new_problem
+        old = old_problem.mesh.with_vertices(X)
+        new = new_problem.mesh
+        self.old, self.new = old, new
+        n_part = old.n_particles
+        self.shifts = (np.zeros(n_part, dtype=np.int64) if plan is None
+                       else np.asarray(plan.shifts, dtype=np.int64))
+        kept = (True,) * n_part if plan is None else plan.kept
+        self.pairs = _surface_pairs(old, new, kept)
+        loc = TriangleLocator(old.vertices, old.triangles)
+        L, x0 = old.L, old.x0
+        wrap = lambda p: np.column_stack([x0 + np.mod(p[:, 0] - x0, L), p[:, 1]])
+        self.n_reg = n_reg = int(max(old.region.max(), new.region.max())) + 1
+
+        # velocity: P2 at one node per new velocity DOF
+        _, rep = np.unique(new.vel_dof, return_index=True)         # (n_vel_new,)
+        tri, bary = loc.locate(wrap(new.nodes[rep]))
+        self._vel = (p2_values(bary), old.vel_dof[old.cells[tri]])  # (m, 6), (m, 6)
+
+        # pressure: P1 inside the same region
+        self._p = []
+        for r in range(n_reg):
+            sel = np.flatnonzero(new.p_region == r)                 # (m_r,)
+            if sel.size == 0:
+                continue
+            tri, bary = loc.locate(wrap(new.vertices[new.p_vertex[sel]]), old.region == r)
+            if np.any(tri < 0):
+                raise ValueError(f"region {r} has no triangles on the old mesh")
+            self._p.append((sel, bary, old.p_cells[tri]))
+        keys_o, keys_n = _pressure_keys(old, n_reg), _pressure_keys(new, n_reg)
+        self._p_pairs = []
+        for k, so, sn in self.pairs:
+            so, sn = old.surfaces[k], new.surfaces[k]
+            for r in (0, k + 1):
+                self._p_pairs.append((_pressure_dof(keys_n, n_reg, sn, r),
+                                      _pressure_dof(keys_o, n_reg, so, r)))
+
+        # solid stress: P2 inside the same particle
+        self._tau = None
+        if new_problem.solid is not None and old_problem.solid is not None:
+            so_, sn_ = old_problem.stress, new_problem.stress
+            node_tau_o = _node_to_stress(old, so_.node)
+            node_tau_n = _node_to_stress(new, sn_.node)
+            node_reg = np.zeros(new.nodes.shape[0], dtype=np.int64)
+            node_reg[new.cells[sn_.tris]] = new.region[sn_.tris][:, None]
+            reg = node_reg[sn_.node]                                 # (n_tau_new,)
+            groups = []
+            for r in range(1, n_reg):
+                sel = np.flatnonzero(reg == r)
+                if sel.size == 0:
+                    continue
+                tri, bary = loc.locate(wrap(new.nodes[sn_.node[sel]]), old.region == r)
+                groups.append((sel, p2_values(bary), node_tau_o[old.cells[tri]]))
+            tau_pairs = [(node_tau_n[nn], node_tau_o[no]) for _, no, nn in self.pairs]
+            self._tau = (groups, tau_pairs, sn_.node.size)
+
+        # vertices: P1 displacement in any triangle
+        tri, bary = loc.locate(wrap(new.vertices))
+        self._vert = (bary, old.triangles[tri])                     # (n_v_new, 3) each
+        # walls and periodic sides do not move in the new mesh at any level
+        x, y = new.vertices[:, 0], new.vertices[:, 1]
+        tol = 1e-9 * max(new.L, new.H)
+        self._fixed = ((np.abs(y) < tol) | (np.abs(y - new.H) < tol)
+                       | (np.abs(x - new.x0) < tol) | (np.abs(x - new.x0 - new.L) < tol))
+
+    def unknowns(self, U: np.ndarray) -> np.ndarray:
+        """One level of unknowns on the old layout -> ``(new_problem.n,)``."""
+        old, new = self.old, self.new
+        U = np.asarray(U, dtype=np.float64)
+        U_new = np.zeros(self.new_problem.n)
+        nvo, nvn = old.n_vel, new.n_vel
+        phi, dof = self._vel
+        U_new[:nvn] = np.einsum("mi,mi->m", phi, U[dof])
+        U_new[nvn:2 * nvn] = np.einsum("mi,mi->m", phi, U[nvo + dof])
+        for _, no, nn in self.pairs:
+            U_new[new.vel_dof[nn]] = U[old.vel_dof[no]]
+            U_new[nvn + new.vel_dof[nn]] = U[nvo + old.vel_dof[no]]
+        po, pn = 2 * nvo, 2 * nvn
+        for sel, bary, cells in self._p:
+            U_new[pn + sel] = np.einsum("mi,mi->m", bary, U[po + cells])
+        for dn, do in self._p_pairs:
+            U_new[pn + dn] = U[po + do]
+        if self._tau is not None:
+            groups, tau_pairs, n_tau = self._tau
+            so_, sn_ = self.old_problem.stress, self.new_problem.stress
+            tau_o = U[so_.offset:so_.offset + so_.n].reshape(-1, 3)    # (n_tau_old, 3)
+            tau_n = np.zeros((n_tau, 3))                               # (n_tau_new, 3)
+            for sel, phi_t, idx in groups:
+                tau_n[sel] = np.einsum("mi,mia->ma", phi_t, tau_o[idx])
+            for tn, to in tau_pairs:
+                tau_n[tn] = tau_o[to]
+            U_new[sn_.offset:sn_.offset + sn_.n] = tau_n.ravel()
+        return U_new
+
+    def vertices(self, X_level: np.ndarray) -> np.ndarray:
+        """Vertex positions of an old time level -> the new mesh's at that level,
+        ``(n_v_new, 2)``: the new vertices plus the old displacement interpolated."""
+        old, new = self.old, self.new
+        disp = np.asarray(X_level, dtype=np.float64) - old.vertices    # (n_v_old, 2)
+        bary, tri = self._vert
+        out = new.vertices + np.einsum("mi,mid->md", bary, disp[tri])
+        out[self._fixed] = new.vertices[self._fixed]
+        for k, so, sn in self.pairs:
+            so, sn = old.surfaces[k], new.surfaces[k]
+            out[sn] = X_level[so] - np.array([self.shifts[k] * old.L, 0.0])
+        return out
+
+
+def project_state(old_problem: FlowProblem, state, new_problem: FlowProblem,
+                  plan: RemeshPlan | None = None) -> np.ndarray:
+    """Interpolate a state's unknowns onto a new mesh (:class:`Projector`).
 
     Returns
     -------
     U_new : (new_problem.n,) unknowns on the new layout.
     """
-    old = old_problem.mesh.with_vertices(state.X)
-    new = new_problem.mesh
-    U = np.asarray(state.U, dtype=np.float64)
-    U_new = np.zeros(new_problem.n)
-    loc = TriangleLocator(old.vertices, old.triangles)
-    pairs = _surface_pairs(old, new)
-    nvo, nvn = old.n_vel, new.n_vel
-
-    # velocity: P2 at one node per new velocity DOF
-    _, rep = np.unique(new.vel_dof, return_index=True)            # (n_vel_new,)
-    tri, bary = loc.locate(new.nodes[rep])
-    phi = p2_values(bary)                                          # (n_vel_new, 6)
-    dof = old.vel_dof[old.cells[tri]]                              # (n_vel_new, 6)
-    U_new[:nvn] = np.einsum("mi,mi->m", phi, U[dof])
-    U_new[nvn:2 * nvn] = np.einsum("mi,mi->m", phi, U[nvo + dof])
-    for no, nn in pairs:
-        U_new[new.vel_dof[nn]] = U[old.vel_dof[no]]
-        U_new[nvn + new.vel_dof[nn]] = U[nvo + old.vel_dof[no]]
-
-    # pressure: P1 inside the same region
-    po, pn = 2 * nvo, 2 * nvn
-    n_reg = int(max(old.region.max(), new.region.max())) + 1
-    for r in range(n_reg):
-        sel = np.flatnonzero(new.p_region == r)                    # (m_r,)
-        if sel.size == 0:
-            continue
-        tri, bary = loc.locate(new.vertices[new.p_vertex[sel]], old.region == r)
-        if np.any(tri < 0):
-            raise ValueError(f"region {r} has no triangles on the old mesh")
-        U_new[pn + sel] = np.einsum("mi,mi->m", bary, U[po + old.p_cells[tri]])
-    keys_o, keys_n = _pressure_keys(old, n_reg), _pressure_keys(new, n_reg)
-    for k, (so, sn) in enumerate(zip(old.surfaces, new.surfaces)):
-        for r in (0, k + 1):
-            U_new[pn + _pressure_dof(keys_n, n_reg, sn, r)] = \
-                U[po + _pressure_dof(keys_o, n_reg, so, r)]
-
-    # solid stress: P2 inside the same particle
-    if new_problem.solid is not None and old_problem.solid is not None:
-        so_, sn_ = old_problem.stress, new_problem.stress
-        tau_o = U[so_.offset:so_.offset + so_.n].reshape(-1, 3)        # (n_tau_old, 3)
-        tau_n = np.zeros((sn_.node.size, 3))                           # (n_tau_new, 3)
-        node_tau_o = _node_to_stress(old, so_.node)
-        node_tau_n = _node_to_stress(new, sn_.node)
-        node_reg = np.zeros(new.nodes.shape[0], dtype=np.int64)
-        node_reg[new.cells[sn_.tris]] = new.region[sn_.tris][:, None]
-        reg = node_reg[sn_.node]                                       # (n_tau_new,)
-        for r in range(1, n_reg):
-            sel = np.flatnonzero(reg == r)
-            if sel.size == 0:
-                continue
-            tri, bary = loc.locate(new.nodes[sn_.node[sel]], old.region == r)
-            idx = node_tau_o[old.cells[tri]]                           # (m, 6)
-            tau_n[sel] = np.einsum("mi,mia->ma", p2_values(bary), tau_o[idx])
-        for no, nn in pairs:
-            tau_n[node_tau_n[nn]] = tau_o[node_tau_o[no]]
-        U_new[sn_.offset:sn_.offset + sn_.n] = tau_n.ravel()
-    return U_new
+    return Projector(old_problem, state.X, new_problem, plan).unknowns(state.U)

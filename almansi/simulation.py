@@ -37,7 +37,8 @@ from .newton import NewtonSolver
 from .norms import velocity_errors
 from .probes import probe
 from .shape import polygon_area_centroid
-from .remesh import needs_remesh, project_state, remesh
+from .gaps import cut_clearance, polygon_overlap, surface_targets, thinnest_gaps
+from .remesh import Projector, needs_remesh, plan_remesh, remesh
 from .stepper import State, Stepper, StepRejected
 
 
@@ -82,6 +83,10 @@ class Simulation:
 
     def __init__(self, case: Case):
         self.case = case
+        #: surface node spacing of each particle away from gaps
+        self.base_spacing = tuple(math.pi * p.diameter / case.mesh.surface_nodes
+                                  for p in case.particles)
+        self.diameters = np.array([p.diameter for p in case.particles])
         self.problem = build_problem(case)
         self.newton = NewtonSolver(make_solver(case.solver.linear), tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
@@ -98,41 +103,120 @@ class Simulation:
         self._err_slots = self._error_slots()
         self._surface = (np.concatenate(mesh.surfaces) if mesh.surfaces else np.zeros(0, int))
         self._scale_x = min((p.diameter for p in case.particles), default=1.0)
+        #: periods between each particle's unwrapped x and its x on the mesh
+        self.wraps = np.array([int(round((p.center[0] - polygon_area_centroid(
+            mesh.vertices[s])[1][0]) / mesh.L)) for p, s in zip(case.particles, mesh.surfaces)],
+            dtype=np.int64)
+        self.remesh_log: list[tuple[float, str]] = []
 
     def _stepper(self) -> Stepper:
         c = self.case
         return Stepper(self.problem, self.newton, c.time.scheme, geometry=c.solver.geometry,
-                       surface_relax=c.mesh.surface_relax)
+                       surface_relax=c.mesh.surface_relax, base_spacing=self.base_spacing,
+                       gap_elements=c.mesh.gap_elements)
 
     # ------------------------------------------------------------------ remeshing
-    def maybe_remesh(self) -> bool:
-        """Regenerate the mesh and project the state when the moved mesh has degraded."""
+    #: a particle this close to the periodic cut (in diameters) triggers a remesh ...
+    CUT_TRIGGER = 0.1
+    #: ... which keeps the cut only if the clearance is at least this (in diameters)
+    CUT_KEEP = 0.5
+    #: a surface edge this many times longer than its target triggers a remesh
+    SPACING_TRIGGER = 2.0
+
+    def remesh_reason(self) -> str:
+        """Why the current mesh must be regenerated ('' when it need not be): poor
+        element quality, a particle near the periodic cut, or a narrow gap that the
+        surface nodes no longer resolve."""
         m = self.case.mesh
-        if not self.stepper.moving or (m.remesh_min_angle <= 0 and m.remesh_radius_ratio <= 0):
+        if not self.stepper.moving:
+            return ""
+        mesh = self.stepper.mesh_at(self.state)
+        if m.remesh_min_angle > 0 or m.remesh_radius_ratio > 0:
+            bad, why = needs_remesh(mesh, m.remesh_min_angle, m.remesh_radius_ratio)
+            if bad:
+                return why
+        polys = [mesh.vertices[s] for s in mesh.surfaces]
+        c = cut_clearance(polys, mesh.x0, mesh.L)
+        if c < self.CUT_TRIGGER * self.diameters.min():
+            return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
+        if m.gap_elements > 0:
+            targets = surface_targets(polys, mesh.L, mesh.H, m.gap_elements, self.base_spacing)
+            for k, (P, h) in enumerate(zip(polys, targets)):
+                seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
+                worst = float(np.max(seg / (0.5 * (h + np.roll(h, -1)))))
+                if worst > self.SPACING_TRIGGER:
+                    return (f"surface {k} spacing is {worst:.2f} x its target "
+                            f"(narrow gap or stretched surface)")
+        return ""
+
+    def maybe_remesh(self) -> bool:
+        """Regenerate the mesh and project the state when :meth:`remesh_reason` says so."""
+        why = self.remesh_reason()
+        if not why:
             return False
-        bad, _ = needs_remesh(self.stepper.mesh_at(self.state), m.remesh_min_angle,
-                              m.remesh_radius_ratio)
-        if not bad:
-            return False
-        self.remesh_now()
+        self.remesh_now(why)
         return True
 
-    def remesh_now(self) -> None:
-        """Remesh from the current surfaces, project, and restart the time scheme."""
+    def remesh_now(self, reason: str = "forced") -> None:
+        """Remesh from the current surfaces (moving the periodic cut and redistributing
+        surface nodes where needed) and project every kept time level onto the new mesh,
+        so the time scheme continues without a restart."""
         m = self.case.mesh
-        new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size)
+        mesh = self.stepper.mesh_at(self.state)
+        plan = plan_remesh(mesh, self.base_spacing, m.gap_elements,
+                           cut_clearance=self.CUT_KEEP * self.diameters.min())
+        new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size,
+                          plan=plan, gap_elements=m.gap_elements)
         new_problem = build_problem(self.case, new_mesh)
-        U = project_state(self.problem, self.state, new_problem)
-        new_problem.impose(U, self.state.t)
+        proj = Projector(self.problem, self.state.X, new_problem, plan)
+        memo: dict[int, np.ndarray] = {}
+
+        def level(a, how):
+            if a is None:
+                return None
+            if id(a) not in memo:
+                memo[id(a)] = how(a)
+            return memo[id(a)]
+
+        def moved(st: State) -> State:
+            return State(t=st.t, step=st.step, U=level(st.U, proj.unknowns),
+                         X=level(st.X, proj.vertices), U_prev=level(st.U_prev, proj.unknowns),
+                         X_prev=level(st.X_prev, proj.vertices), dt_prev=st.dt_prev)
+
+        history = [moved(st) for st in self.history]
+        new_problem.impose(history[-1].U, self.state.t)
         self.problem = new_problem
         self.newton.invalidate()
         self.stepper = self._stepper()
-        self.state = State(t=self.state.t, step=self.state.step, U=U,
-                           X=new_mesh.vertices.copy())
-        self.history = deque([self.state], maxlen=3)
+        self.state = history[-1]
+        self.history = deque(history, maxlen=3)
         self._err_slots = self._error_slots()
         self._surface = np.concatenate(new_mesh.surfaces)
+        self.wraps = self.wraps + plan.shifts
         self.remeshes += 1
+        self.remesh_log.append((self.state.t, reason + (f"; {plan.reason}" if plan.reason else "")))
+
+    # ------------------------------------------------------------------ gaps
+    def gap_check(self, state: State) -> tuple[str, str]:
+        """('overlap' | 'too_thin' | '', message) for the particle surfaces of a state."""
+        if not self.case.particles:
+            return "", ""
+        mesh = self.problem.mesh
+        polys = [state.X[s] for s in mesh.surfaces]
+        m = self.case.mesh
+        for g in thinnest_gaps(polys, mesh.L, mesh.H):
+            d = self.diameters[g.a] if g.b < 0 else min(self.diameters[g.a], self.diameters[g.b])
+            other = (f"particle {g.b}" if g.b >= 0 else
+                     ("the wall y = 0" if g.b == -1 else f"the wall y = {mesh.H:g}"))
+            if g.b >= 0 and g.width < 2 * max(self.base_spacing) and \
+                    (polygon_overlap(polys[g.a], polys[g.b], mesh.L)
+                     or polygon_overlap(polys[g.b], polys[g.a], mesh.L)):
+                return "overlap", f"particles {g.a} and {g.b} overlap at t = {state.t:.6g}"
+            if g.width < m.min_gap * d:
+                return "too_thin", (f"particle {g.a} and {other} are {g.width / d:.3g} "
+                                    f"diameters apart at t = {state.t:.6g}, below mesh.min_gap"
+                                    f" = {m.min_gap:g}, the thinnest gap the mesh resolves")
+        return "", ""
 
     # ------------------------------------------------------------------ error control
     def _error_slots(self):
@@ -198,10 +282,16 @@ class Simulation:
                 self._reject(dt * max(0.2, 0.9 * err ** (-1 / 3)),
                              f"local error estimate {err:.2f} x tol")
                 continue
+            kind, why = self.gap_check(new)
+            if kind == "overlap":
+                self._reject(0.5 * dt, why)
+                continue
             self.state = new
             self.history.append(new)
             self.newton_iterations += info.newton_iterations
             self.last_info = info
+            if kind == "too_thin":
+                raise SolverFailure(why)
             self.maybe_remesh()
             if err is not None:
                 grow = 0.9 * max(err, 1e-10) ** (-1 / 3)
@@ -240,7 +330,7 @@ class Simulation:
             exact = lambda x, y: np.stack([startup(y, st.t, c.H, case.flow.Re, c.wall_speed),
                                            np.zeros_like(y)], axis=-1)
             row["couette_error_l2"] = velocity_errors(mesh, vel, exact, zero_g)[0]
-        for k, d in enumerate(particle_diagnostics(mesh, vel, self.areas0)):
+        for k, d in enumerate(particle_diagnostics(mesh, vel, self.areas0, self.wraps)):
             row.update({f"p{k}_{key}": v for key, v in d.items()})
         return row
 
@@ -363,7 +453,8 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
         probes.close()
     final = sim.row(wall0)
     particles = [{key: final[f"p{k}_{key}"] for key in
-                  ("x", "y", "u", "v", "a", "b", "phi", "D", "area", "area_error")}
+                  ("x", "x_unwrapped", "y", "u", "v", "a", "b", "phi", "D", "area",
+                   "area_error")}
                  | {"max_abs_area_error": max_area_err}
                  for k in range(len(case.particles))]
     summary = dict(almansi_version=__version__, status=status, message=message,

@@ -1,0 +1,232 @@
+"""Gaps between particles and walls in the periodic channel, and the sizes they ask for.
+
+Distances.  ``d_k(p)`` is the distance from a point p to the surface polygon of
+particle k, or of one of its periodic images (shifted by -L, 0, +L, each counted as a
+surface of its own so that a particle near its own image also has a gap);
+``d_w(p) = min(y, H - y)`` is the distance to the nearer wall.
+
+Gap width through a point.  Between two boundaries a and b, a point p of the gap has
+``d_a(p) + d_b(p)`` about equal to the local width of the gap.  To put ``n`` elements
+across every gap the element size must not exceed
+
+    h_gap(p) = min( d_(1)(p) + d_(2)(p),  d_(1)(p) + d_w(p) ) / n,
+
+with d_(1) <= d_(2) the two smallest surface distances (from different surfaces or
+images).  Far from any gap both sums are large and h_gap does not bind.  On a surface
+node (d_(1) = 0) this is the gap measured from that node, so the same expression gives
+the target spacing of the surface nodes (:func:`surface_targets`).
+
+The periodic cut.  The mesh is periodic across the line x = x0; :func:`choose_cut`
+places x0 in the widest x-interval that no particle polygon covers, so that no particle
+is ever cut by it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+@dataclass(frozen=True)
+class Gap:
+    """The thinnest gap of one pair: ``kind`` 'particle' or 'wall', particles ``a`` and
+    ``b`` (``b`` = -1 for the bottom wall, -2 for the top wall), its ``width`` and the
+    point of ``a``'s surface where it is thinnest."""
+    kind: str
+    a: int
+    b: int
+    width: float
+    point: tuple
+
+
+def _point_segment_distance(p, a, b):
+    """Distance from points ``p (m, 2)`` to segments ``a -> b`` (each ``(m, 2)``)."""
+    ab = b - a
+    t = np.clip(np.einsum("md,md->m", p - a, ab) / np.maximum(np.einsum("md,md->m", ab, ab),
+                                                               1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - a - t[:, None] * ab, axis=1)
+
+
+class SurfaceDistance:
+    """Distances from points to every particle surface and its periodic images.
+
+    Parameters
+    ----------
+    polygons : sequence of ``(n_k, 2)`` closed counter-clockwise polygons.
+    L : period in x.
+    """
+
+    SHIFTS = (-1, 0, 1)
+
+    def __init__(self, polygons, L: float):
+        self.polygons = [np.asarray(P, dtype=np.float64) for P in polygons]
+        self.L = float(L)
+        self._trees = [cKDTree(P) for P in self.polygons]
+
+    @property
+    def n_images(self) -> int:
+        """Number of surfaces counted (each particle three times)."""
+        return 3 * len(self.polygons)
+
+    def image(self, j: int) -> tuple[int, int]:
+        """(particle, shift) of surface image ``j``."""
+        return j // 3, self.SHIFTS[j % 3]
+
+    def to_polygon(self, points: np.ndarray, k: int, shift: int = 0) -> np.ndarray:
+        """Distance ``(m,)`` from ``points (m, 2)`` to polygon ``k`` shifted by ``shift * L``.
+
+        The nearest vertex is found with a k-d tree; the distance is then the smaller of
+        the distances to the two polygon edges at that vertex."""
+        P = self.polygons[k]
+        q = np.asarray(points, dtype=np.float64) - np.array([shift * self.L, 0.0])
+        _, i = self._trees[k].query(q)
+        n = P.shape[0]
+        d1 = _point_segment_distance(q, P[i], P[(i + 1) % n])
+        d2 = _point_segment_distance(q, P[(i - 1) % n], P[i])
+        return np.minimum(d1, d2)
+
+    def all(self, points: np.ndarray) -> np.ndarray:
+        """Distances ``(m, 3 n_particles)`` to every surface image (see :meth:`image`)."""
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        out = np.empty((pts.shape[0], self.n_images))
+        for j in range(self.n_images):
+            k, s = self.image(j)
+            out[:, j] = self.to_polygon(pts, k, s)
+        return out
+
+
+def wall_distance(points: np.ndarray, H: float) -> np.ndarray:
+    """Distance ``(m,)`` to the nearer wall."""
+    y = np.asarray(points, dtype=np.float64).reshape(-1, 2)[:, 1]
+    return np.minimum(y, H - y)
+
+
+def gap_size(polygons, L: float, H: float, n_across: float):
+    """The size bound ``h_gap(points (m, 2)) -> (m,)`` that puts ``n_across`` elements
+    across every gap (module docstring)."""
+    if not len(polygons) or n_across <= 0:
+        return lambda p: np.full(np.asarray(p).reshape(-1, 2).shape[0], np.inf)
+    dist = SurfaceDistance(polygons, L)
+
+    def h(points):
+        pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        d = np.sort(dist.all(pts), axis=1)
+        width = np.minimum(d[:, 0] + d[:, 1], d[:, 0] + wall_distance(pts, H))
+        return width / n_across
+    return h
+
+
+def surface_targets(polygons, L: float, H: float, n_across: float, base) -> list[np.ndarray]:
+    """Target spacing at the nodes of each surface, ``[(n_k,)]``: the smaller of
+    ``base[k]`` and the gap from that node to the nearest other surface (or image) or
+    wall, divided by ``n_across``."""
+    out = []
+    dist = SurfaceDistance(polygons, L)
+    for k, P in enumerate(polygons):
+        gap = wall_distance(P, H)
+        for j in range(dist.n_images):
+            kj, s = dist.image(j)
+            if kj == k and s == 0:
+                continue
+            gap = np.minimum(gap, dist.to_polygon(P, kj, s))
+        h = np.full(P.shape[0], float(base[k]))
+        if n_across > 0:
+            h = np.minimum(h, gap / n_across)
+        out.append(h)
+    return out
+
+
+def thinnest_gaps(polygons, L: float, H: float) -> list[Gap]:
+    """The thinnest gap of every particle pair (nearest periodic images) and of every
+    particle and each wall; a negative width would mean overlap (a vertex of one
+    polygon inside another) and is reported as 0."""
+    dist = SurfaceDistance(polygons, L)
+    out = []
+    for a, P in enumerate(polygons):
+        yb, yt = P[:, 1], H - P[:, 1]
+        ib, it = int(np.argmin(yb)), int(np.argmin(yt))
+        out.append(Gap("wall", a, -1, float(yb[ib]), tuple(P[ib])))
+        out.append(Gap("wall", a, -2, float(yt[it]), tuple(P[it])))
+        for b in range(a + 1, len(polygons)):
+            best = (np.inf, None)
+            for s in SurfaceDistance.SHIFTS:
+                d = dist.to_polygon(P, b, s)
+                i = int(np.argmin(d))
+                if d[i] < best[0]:
+                    best = (float(d[i]), tuple(P[i]))
+            out.append(Gap("particle", a, b, best[0], best[1]))
+    return out
+
+
+def polygon_overlap(P: np.ndarray, Q: np.ndarray, L: float) -> bool:
+    """Whether any vertex of polygon ``P`` lies inside ``Q`` or one of its images."""
+    from matplotlib.path import Path
+    for s in SurfaceDistance.SHIFTS:
+        if Path(Q + np.array([s * L, 0.0])).contains_points(P).any():
+            return True
+    return False
+
+
+def cut_clearance(polygons, x0: float, L: float) -> float:
+    """Smallest x-distance from a surface node to the periodic cut x = x0 (mod L)."""
+    if not len(polygons):
+        return np.inf
+    x = np.concatenate([np.asarray(P)[:, 0] for P in polygons])
+    r = np.mod(x - x0, L)
+    return float(np.min(np.minimum(r, L - r)))
+
+
+def choose_cut(polygons, L: float, x0: float = 0.0, keep_if: float = 0.0) -> float:
+    """A position of the periodic cut with no particle across it.
+
+    Keeps ``x0`` when its clearance (:func:`cut_clearance`) is at least ``keep_if``;
+    otherwise returns the middle of the widest x-interval (mod L) that no polygon covers.
+
+    Raises
+    ------
+    ValueError : the particles' x-extents cover the whole period.
+    """
+    if not len(polygons) or cut_clearance(polygons, x0, L) >= max(keep_if, 1e-300):
+        return x0
+    # covered intervals on the circle [0, L): each polygon's x-extent, unwrapped around
+    # its first node so that an extent across the old cut stays one interval
+    iv = []
+    for P in polygons:
+        x = np.asarray(P)[:, 0]
+        ref = x[0]
+        rel = np.mod(x - ref + 0.5 * L, L) - 0.5 * L          # in (-L/2, L/2]
+        lo, hi = ref + rel.min(), ref + rel.max()
+        lo_m = np.mod(lo, L)
+        iv.append((lo_m, lo_m + (hi - lo)))
+    iv.sort()
+    # merge on the circle: walk twice around
+    best_len, best_mid = -1.0, None
+    ends = [(a, b) for a, b in iv] + [(a + L, b + L) for a, b in iv]
+    reach = ends[0][1]
+    for a, b in ends[1:]:
+        if a > reach:
+            gap = a - reach
+            if gap > best_len:
+                best_len, best_mid = gap, 0.5 * (a + reach)
+        reach = max(reach, b)
+    if best_mid is None or best_len <= 0:
+        raise ValueError("the particles cover every x position: no place for the periodic cut")
+    return float(np.mod(best_mid, L))
+
+
+def wrap_into(polygons, x0: float, L: float):
+    """Shift each polygon by a whole number of periods into ``[x0, x0 + L]``.
+
+    Returns
+    -------
+    polygons : list of shifted ``(n_k, 2)`` arrays.
+    shifts : ``(n_particles,)`` int, the m_k with new = old - m_k L.
+    """
+    out, shifts = [], []
+    for P in polygons:
+        P = np.asarray(P, dtype=np.float64)
+        m = int(np.floor((P[:, 0].min() - x0) / L))
+        out.append(P - np.array([m * L, 0.0]) if m else P.copy())
+        shifts.append(m)
+    return out, np.array(shifts, dtype=np.int64)
