@@ -20,8 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 import triangle as tr
 
-from .gaps import SurfaceDistance, choose_cut, gap_size, wrap_into
+from .gaps import SurfaceDistance, choose_cut, gap_size, surface_targets, wrap_into
 from .mesh import Mesh, build_mesh
+from .resample import resample_polygon, spacing_needs_resample
 
 
 class MeshError(ValueError):
@@ -157,9 +158,28 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
 
 
 def case_shapes(case) -> list[ParticleShape]:
-    """Circular particle shapes of a case."""
-    return [ParticleShape.circle(p.center, p.diameter, case.mesh.surface_nodes)
-            for p in case.particles]
+    """Circular particle shapes of a case: ``mesh.surface_nodes`` equally spaced nodes,
+    or, where particles start close to each other or to a wall, nodes refined into the
+    gap (spacing gap / ``mesh.gap_elements``) on the exact circle."""
+    m = case.mesh
+    shapes = [ParticleShape.circle(p.center, p.diameter, m.surface_nodes)
+              for p in case.particles]
+    if m.gap_elements <= 0 or not shapes:
+        return shapes
+    base = [np.pi * p.diameter / m.surface_nodes for p in case.particles]
+    polys = [s.points for s in shapes]
+    targets = surface_targets(polys, case.channel.L, case.channel.H, m.gap_elements, base)
+    out = []
+    for p, s, h, h0 in zip(case.particles, shapes, targets, base):
+        if not spacing_needs_resample(s.points, h)[0]:
+            out.append(s)
+            continue
+        # the target on a fine circle, then nodes equidistributed along it
+        fine = ParticleShape.circle(p.center, p.diameter, 64 * m.surface_nodes).points
+        hf = surface_targets([fine] + [q for q in polys if q is not s.points],
+                             case.channel.L, case.channel.H, m.gap_elements, [h0] * len(polys))[0]
+        out.append(ParticleShape(resample_polygon(fine, hf, n_min=m.surface_nodes)))
+    return out
 
 
 def initial_cut(case) -> float:

@@ -183,13 +183,19 @@ class Simulation:
                          X=level(st.X, proj.vertices), U_prev=level(st.U_prev, proj.unknowns),
                          X_prev=level(st.X_prev, proj.vertices), dt_prev=st.dt_prev)
 
-        history = [moved(st) for st in self.history]
-        new_problem.impose(history[-1].U, self.state.t)
+        # The scheme keeps its levels (U_prev, X_prev) and continues.  The error estimate
+        # and the predictor restart from the levels computed on the new mesh: the
+        # projected levels differ from the new mesh's own discrete solution by the
+        # difference of the two discretization errors, and the new mesh moves with its
+        # own mesh velocity from here on (the nodal series bend at the remesh); an
+        # extrapolation across either would read as a large local error.
+        state = moved(self.state)
+        new_problem.impose(state.U, state.t)
         self.problem = new_problem
         self.newton.invalidate()
         self.stepper = self._stepper()
-        self.state = history[-1]
-        self.history = deque(history, maxlen=3)
+        self.state = state
+        self.history = deque([], maxlen=3)
         self._err_slots = self._error_slots()
         self._surface = np.concatenate(new_mesh.surfaces)
         self.wraps = self.wraps + plan.shifts
@@ -222,6 +228,15 @@ class Simulation:
     def _error_slots(self):
         prob = self.problem
         n_flow = 2 * prob.dofs.n_vel
+        # At Re = 0 there is no inertia: the velocity has no time derivative, and the
+        # solid (no viscosity, no inertia) is in elastic equilibrium with the fluid
+        # traction at every instant, so the part of tau that equilibrium fixes is
+        # algebraic as well: a step of any size moves it onto the equilibrium of the new
+        # time, and its step-to-step change does not shrink with dt.  Only the shape is
+        # a true differential state there, so only the surface positions are
+        # error-controlled.
+        if self.case.flow.Re == 0:
+            return []
         slots = [np.arange(n_flow)]
         if prob.solid is not None:
             slots.append(np.arange(prob.stress.offset, prob.stress.offset + prob.stress.n))
