@@ -85,6 +85,7 @@ class MeshMotion:
         self.free = np.flatnonzero(~fixed)
         self.bound = np.flatnonzero(fixed)
         self._lu = None
+        self.factored_vertices = None   # the geometry of the factored operator
 
     @property
     def ready(self) -> bool:
@@ -108,6 +109,7 @@ class MeshMotion:
                           shape=(n_v, n_v)).tocsr()
         self._K_fb = K[self.free][:, self.bound]
         self._lu = spla.splu(K[self.free][:, self.free].tocsc())
+        self.factored_vertices = v
 
     def surface_velocity(self, mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
         """Mesh velocity at the surface vertices (concatenated loops), ``(n_surf, 2)``.

@@ -118,14 +118,17 @@ class TimeConfig:
 class OutputConfig:
     """``[output]``: run directory (relative to the case file's folder), output interval
     of the time series and shapes, interval of the ParaView fields (0: none), whether
-    to draw the plots at the end, and fixed probe points ``[[x, y], ...]`` whose v, p and
-    tau go to ``probes.csv`` at every output time."""
+    to draw the plots at the end, fixed probe points ``[[x, y], ...]`` whose v, p and
+    tau go to ``probes.csv`` at every output time, and the least wall-clock time in
+    seconds between two writes of ``checkpoint.npz`` (made at output times; 0: at every
+    output time)."""
 
     directory: str = field(default="run", metadata=_rule(nonempty=True))
     interval: float = field(default=0.5, metadata=_rule(gt=0.0))
     fields_interval: float = field(default=2.0, metadata=_rule(ge=0.0))
     plots: bool = True
     probes: tuple[tuple[float, float], ...] = ()
+    checkpoint_interval: float = field(default=120.0, metadata=_rule(ge=0.0))
 
 
 @dataclass(frozen=True)

@@ -44,11 +44,25 @@ class NewtonSolver:
     max_refactor: int = 4          # refactorizations allowed in one call
     _factor: object = field(default=None, repr=False)
     _pattern_id: int = field(default=-1, repr=False)
+    _matrix: object = field(default=None, repr=False)   # the matrix behind _factor
     total_factorizations: int = 0
 
     def invalidate(self):
         """Forget the stored factorization (new mesh or new operator)."""
         self._factor = None
+        self._matrix = None
+
+    def stored_matrix(self, pattern_id: int):
+        """The matrix whose factorization is kept for the next call with ``pattern_id``
+        (None when there is none), so that a restarted run can rebuild the same state."""
+        if self._factor is None or not self.reuse or pattern_id != self._pattern_id:
+            return None
+        return self._matrix
+
+    def adopt_matrix(self, A, pattern_id: int) -> None:
+        """Factor ``A`` and keep it as the stored factorization for ``pattern_id``, as if
+        it had been factored by an earlier call (counted in no statistics)."""
+        self._factor, self._matrix, self._pattern_id = self.linear.factor(A), A, pattern_id
 
     def solve(self, assemble, U: np.ndarray, pattern_id: int = 0):
         """Iterate from ``U`` (updated in place); ``assemble(U, jacobian: bool) -> (A, R)``
@@ -57,7 +71,7 @@ class NewtonSolver:
         Returns :class:`NewtonStats`.  Raises :class:`NewtonFailure`.
         """
         if pattern_id != self._pattern_id:
-            self._factor, self._pattern_id = None, pattern_id
+            self._factor, self._matrix, self._pattern_id = None, None, pattern_id
         stats = NewtonStats()
         need_factor = self._factor is None or not self.reuse
         fresh = False                 # factorization made at this iteration
@@ -69,7 +83,7 @@ class NewtonSolver:
             if not np.isfinite(r):
                 raise NewtonFailure("residual is not finite")
             if need_factor:
-                self._factor = self.linear.factor(A)
+                self._factor, self._matrix = self.linear.factor(A), A
                 stats.factorizations += 1
                 self.total_factorizations += 1
                 hist_u, hist_g = [], []

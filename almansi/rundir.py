@@ -9,7 +9,13 @@ A run directory holds
     one header row, then one row per output time, floats written with ``%.17g`` so that
     they read back bit for bit;
 ``summary.json``
-    final quantities, written atomically (a reader never sees half a file).
+    final quantities, written atomically (a reader never sees half a file);
+``checkpoint.npz``
+    everything needed to continue the run exactly (:mod:`almansi.checkpoint`), written
+    atomically at output times, at the end and when the run is interrupted;
+``run.log``
+    a plain-text log of the run: start, output times, rejected steps, remeshes,
+    checkpoints and the final status.
 
 :meth:`RunDirectory.create` makes the directory and refuses to reuse a non-empty one
 unless ``force`` is given, in which case only the known outputs are removed.
@@ -32,10 +38,12 @@ from .case import Case, CaseError, case_to_toml
 RESOLVED_CASE = "case.resolved.toml"
 TIMESERIES = "timeseries.csv"
 SUMMARY = "summary.json"
+CHECKPOINT = "checkpoint.npz"
+RUN_LOG = "run.log"
 #: Names that ``force`` may remove from an existing run directory.  Anything else in
 #: the directory is left alone.
 KNOWN_OUTPUTS = (RESOLVED_CASE, TIMESERIES, SUMMARY, "shapes", "fields", "plots", "run.pvd",
-                 "last_good_state.npz", "probes.csv")
+                 "last_good_state.npz", "probes.csv", CHECKPOINT, RUN_LOG)
 
 
 class RunDirError(CaseError):
@@ -169,8 +177,10 @@ class RunDirectory:
         atomic_write_text(target, header + case_to_toml(case))
         return target
 
-    def timeseries(self, columns: list[str], name: str = TIMESERIES) -> "TimeseriesWriter":
-        """Start a CSV time series (default ``timeseries.csv``) with the given columns.
+    def timeseries(self, columns: list[str], name: str = TIMESERIES,
+                   append: bool = False) -> "TimeseriesWriter":
+        """Start a CSV time series (default ``timeseries.csv``) with the given columns, or
+        continue an existing one.
 
         Parameters
         ----------
@@ -178,12 +188,14 @@ class RunDirectory:
             Column names, in order.
         name : str
             File name inside the run directory.
+        append : bool, optional
+            Add rows to the existing file, whose header must name the same columns.
 
         Returns
         -------
         TimeseriesWriter
         """
-        return TimeseriesWriter(self.path / name, columns)
+        return TimeseriesWriter(self.path / name, columns, append=append)
 
     def write_summary(self, d: dict) -> pathlib.Path:
         """Write ``summary.json`` atomically (temporary file, then ``os.replace``).
@@ -220,17 +232,27 @@ class TimeseriesWriter:
     Parameters
     ----------
     path : path-like
-        File to write (replaced if it exists).
+        File to write (replaced if it exists, unless ``append``).
     columns : list of str
         Column names; every row must give exactly these.
+    append : bool, optional
+        Continue an existing file after its last row; its header must be ``columns``.
     """
 
-    def __init__(self, path, columns: list[str]):
+    def __init__(self, path, columns: list[str], append: bool = False):
         columns = list(columns)
         if not columns or len(set(columns)) != len(columns):
             raise ValueError(f"timeseries columns must be non-empty and distinct: {columns}")
         self.path = pathlib.Path(path)
         self.columns = columns
+        if append:
+            header = _read_header(self.path)
+            if header != columns:
+                raise RunDirError(f"{self.path}: cannot append: the header has other "
+                                  f"columns than the run writes")
+            self._fh = open(self.path, "a", encoding="utf-8", newline="")
+            self._csv = csv.writer(self._fh, lineterminator="\n")
+            return
         self._fh = open(self.path, "w", encoding="utf-8", newline="")
         self._csv = csv.writer(self._fh, lineterminator="\n")
         self._csv.writerow(columns)
@@ -271,6 +293,62 @@ def _format(value) -> str:
     if isinstance(value, numbers.Real):
         return "%.17g" % float(value)
     return str(value)
+
+
+def _read_header(path) -> list[str]:
+    with open(path, encoding="utf-8", newline="") as fh:
+        return next(csv.reader([fh.readline()]), [])
+
+
+def truncate_timeseries(path, t_max: float, max_rows: int | None = None,
+                        column: str = "time") -> int:
+    """Keep the header and the complete rows of a time series whose ``column`` is at most
+    ``t_max`` (and no more than ``max_rows`` of them); the file is rewritten atomically.
+
+    A row is complete when it ends with a newline and has one value per column (a run
+    killed while writing may leave a partial last line).
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+    t_max : float
+        Rows after this time are dropped.
+    max_rows : int, optional
+        Keep at most this many rows.
+    column : str, optional
+        The time column.
+
+    Returns
+    -------
+    int
+        Number of rows kept.
+    """
+    path = pathlib.Path(path)
+    text = path.read_text(encoding="utf-8")
+    lines = text.splitlines(keepends=True)
+    if not lines or not lines[0].endswith("\n"):
+        raise RunDirError(f"{path}: no complete header line")
+    header = next(csv.reader([lines[0]]))
+    if column not in header:
+        raise RunDirError(f"{path}: no '{column}' column")
+    k = header.index(column)
+    kept = [lines[0]]
+    for line in lines[1:]:
+        if max_rows is not None and len(kept) - 1 >= max_rows:
+            break
+        values = next(csv.reader([line]), [])
+        if not line.endswith("\n") or len(values) != len(header):
+            break
+        try:
+            t = float(values[k])
+        except ValueError:
+            break
+        if not t <= t_max:
+            break
+        kept.append(line)
+    atomic_write_text(path, "".join(kept))
+    return len(kept) - 1
 
 
 def read_timeseries(path) -> dict[str, np.ndarray]:

@@ -12,13 +12,26 @@ is rejected and retried smaller; below ``time.dt_min`` the run stops with
 
 Outputs (the run directory contract): ``case.resolved.toml``, ``timeseries.csv`` (one
 row per output time), ``shapes/`` (surface nodes per output time), ``fields/*.vtu`` with
-the ``run.pvd`` collection for ParaView (every ``output.fields_interval``), ``plots/``
-and ``summary.json``.
+the ``run.pvd`` collection for ParaView (every ``output.fields_interval``), ``plots/``,
+``summary.json``, ``run.log`` and ``checkpoint.npz``.
+
+Checkpoints (:mod:`almansi.checkpoint`) are written at output times, at most every
+``output.checkpoint_interval`` seconds of wall time, and at the end, on a solver failure
+and on an interrupt.  :func:`resume` continues a run directory from its checkpoint to
+``t_end`` and writes the same outputs as an uninterrupted run: the same steps, to the
+last bit.  Ctrl-C (SIGINT) during :func:`run` or :func:`resume` ends the run after the
+current step with a checkpoint and the summary (status ``interrupted``), then raises
+:class:`KeyboardInterrupt`; a second Ctrl-C stops at once, keeping the last checkpoint.
 """
 from __future__ import annotations
 
+import dataclasses
+import logging
 import math
-import sys
+import pathlib
+import re
+import signal
+import threading
 import time as _time
 from collections import deque
 
@@ -26,7 +39,9 @@ import numpy as np
 
 from . import __version__
 from .atomic import atomic_write_bytes
-from .case import Case
+from .case import Case, CaseError, load_case
+from .checkpoint import CheckpointError, load as load_checkpoint, pack, restore, \
+    save as save_checkpoint, snapshot, unpack
 from .constitutive import law
 from .couette import startup
 from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
@@ -36,10 +51,16 @@ from .meshgen import case_mesh
 from .newton import NewtonSolver
 from .norms import velocity_errors
 from .probes import probe
+from .progress import Progress
+from .rundir import CHECKPOINT, KNOWN_OUTPUTS, RESOLVED_CASE, RUN_LOG, TIMESERIES, \
+    RunDirectory, truncate_timeseries
 from .shape import polygon_area_centroid
 from .gaps import cut_clearance, polygon_overlap, surface_targets, thinnest_gaps
 from .remesh import Projector, needs_remesh, plan_remesh, remesh
 from .stepper import State, Stepper, StepRejected
+
+#: The log of the running case; :func:`run` and :func:`resume` send it to ``run.log``.
+log = logging.getLogger("almansi.run")
 
 
 class SolverFailure(RuntimeError):
@@ -79,15 +100,21 @@ def output_times(case: Case) -> np.ndarray:
 
 
 class Simulation:
-    """One case being integrated in time."""
+    """One case being integrated in time (on ``problem``, default: the case's initial
+    mesh)."""
 
-    def __init__(self, case: Case):
+    #: Attributes saved in a checkpoint besides the mesh, the time levels, the last step's
+    #: statistics and the solver state (see :mod:`almansi.checkpoint`): numbers, lists or
+    #: arrays.  A new attribute that the time loop changes belongs here.
+    CHECKPOINT_ATTRS = ("dt", "rejected", "newton_iterations", "remeshes", "areas0", "wraps")
+
+    def __init__(self, case: Case, problem: FlowProblem | None = None):
         self.case = case
         #: surface node spacing of each particle away from gaps
         self.base_spacing = tuple(math.pi * p.diameter / case.mesh.surface_nodes
                                   for p in case.particles)
         self.diameters = np.array([p.diameter for p in case.particles])
-        self.problem = build_problem(case)
+        self.problem = build_problem(case) if problem is None else problem
         self.newton = NewtonSolver(make_solver(case.solver.linear), tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self._stepper()
@@ -100,6 +127,8 @@ class Simulation:
         self.rejected = 0
         self.newton_iterations = 0
         self.last_info = None
+        self.last_remesh_reason = ""
+        self.mid_step = False          # True while a step is being taken or rejected
         self._err_slots = self._error_slots()
         self._surface = (np.concatenate(mesh.surfaces) if mesh.surfaces else np.zeros(0, int))
         self._scale_x = min((p.diameter for p in case.particles), default=1.0)
@@ -109,9 +138,10 @@ class Simulation:
             dtype=np.int64)
         self.remesh_log: list[tuple[float, str]] = []
 
-    def _stepper(self) -> Stepper:
+    def _stepper(self, problem: FlowProblem | None = None) -> Stepper:
         c = self.case
-        return Stepper(self.problem, self.newton, c.time.scheme, geometry=c.solver.geometry,
+        return Stepper(self.problem if problem is None else problem, self.newton,
+                       c.time.scheme, geometry=c.solver.geometry,
                        surface_relax=c.mesh.surface_relax, base_spacing=self.base_spacing,
                        gap_elements=c.mesh.gap_elements)
 
@@ -162,6 +192,7 @@ class Simulation:
         surface nodes where needed) and project every kept time level onto the new mesh,
         so the time scheme continues without a restart."""
         m = self.case.mesh
+        old_triangles = self.problem.mesh.n_triangles
         mesh = self.stepper.mesh_at(self.state)
         plan = plan_remesh(mesh, self.base_spacing, m.gap_elements,
                            cut_clearance=self.CUT_KEEP * self.diameters.min())
@@ -191,16 +222,19 @@ class Simulation:
         # extrapolation across either would read as a large local error.
         state = moved(self.state)
         new_problem.impose(state.U, state.t)
-        self.problem = new_problem
         self.newton.invalidate()
-        self.stepper = self._stepper()
-        self.state = state
+        # everything made first, then swapped in together
+        self.problem, self.stepper, self.state = new_problem, self._stepper(new_problem), state
         self.history = deque([], maxlen=3)
         self._err_slots = self._error_slots()
         self._surface = np.concatenate(new_mesh.surfaces)
         self.wraps = self.wraps + plan.shifts
         self.remeshes += 1
-        self.remesh_log.append((self.state.t, reason + (f"; {plan.reason}" if plan.reason else "")))
+        reason = reason + (f"; {plan.reason}" if plan.reason else "")
+        self.remesh_log.append((self.state.t, reason))
+        self.last_remesh_reason = reason
+        log.info("remesh %d at t = %.6g (step %d): %s; %d -> %d triangles", self.remeshes,
+                 state.t, state.step, reason, old_triangles, new_mesh.n_triangles)
 
     # ------------------------------------------------------------------ gaps
     def gap_check(self, state: State) -> tuple[str, str]:
@@ -280,43 +314,60 @@ class Simulation:
         return err
 
     # ------------------------------------------------------------------ stepping
-    def advance_to(self, t_target: float) -> None:
-        """Take steps until ``t_target`` is reached exactly."""
-        tc = self.case.time
+    def advance_to(self, t_target: float, on_step=None) -> None:
+        """Take steps until ``t_target`` is reached exactly; ``on_step(sim)`` is called
+        after every accepted or rejected step, when the simulation is consistent again
+        (it may raise, e.g. :class:`KeyboardInterrupt`, to stop between steps)."""
         while self.state.t < t_target - 1e-12 * max(1.0, t_target):
-            left = t_target - self.state.t
-            n_left = math.ceil(left / self.dt - 1e-9)
-            dt = left / n_left
+            self.mid_step = True
             try:
-                new, info = self.stepper.step(self.state, dt, *self._guess(dt))
-            except StepRejected as exc:
-                self._reject(0.5 * dt, exc)
-                continue
-            err = self._error(new) if tc.adaptive else None
-            if err is not None and err > 1.0:
-                self._reject(dt * max(0.2, 0.9 * err ** (-1 / 3)),
-                             f"local error estimate {err:.2f} x tol")
-                continue
-            kind, why = self.gap_check(new)
-            if kind == "overlap":
-                self._reject(0.5 * dt, why)
-                continue
-            self.state = new
-            self.history.append(new)
-            self.newton_iterations += info.newton_iterations
-            self.last_info = info
-            if kind == "too_thin":
-                raise SolverFailure(why)
-            self.maybe_remesh()
-            if err is not None:
-                grow = 0.9 * max(err, 1e-10) ** (-1 / 3)
-                # a step shortened to land on an output time does not shrink the next one
-                base = max(dt, self.dt) if n_left == 1 else dt
-                self.dt = float(np.clip(base * min(2.0, max(0.5, grow)), tc.dt_min, tc.dt_max))
+                self._attempt(t_target)
+            except SolverFailure:       # raised after the rejection was recorded
+                self.mid_step = False
+                raise
+            self.mid_step = False
+            if on_step is not None:
+                on_step(self)
 
-    def _reject(self, dt_new: float, why) -> None:
+    def _attempt(self, t_target: float) -> None:
+        """One step towards ``t_target``: accepted, or rejected with a smaller ``dt``."""
+        tc = self.case.time
+        left = t_target - self.state.t
+        n_left = math.ceil(left / self.dt - 1e-9)
+        dt = left / n_left
+        try:
+            new, info = self.stepper.step(self.state, dt, *self._guess(dt))
+        except StepRejected as exc:
+            self._reject(dt, 0.5 * dt, exc)
+            return
+        err = self._error(new) if tc.adaptive else None
+        if err is not None and err > 1.0:
+            self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / 3)),
+                         f"local error estimate {err:.2f} x tol")
+            return
+        kind, why = self.gap_check(new)
+        if kind == "overlap":
+            self._reject(dt, 0.5 * dt, why)
+            return
+        self.state = new
+        self.history.append(new)
+        self.newton_iterations += info.newton_iterations
+        self.last_info = info
+        if kind == "too_thin":
+            log.info("stopping: %s", why)
+            raise SolverFailure(why)
+        self.maybe_remesh()
+        if err is not None:
+            grow = 0.9 * max(err, 1e-10) ** (-1 / 3)
+            # a step shortened to land on an output time does not shrink the next one
+            base = max(dt, self.dt) if n_left == 1 else dt
+            self.dt = float(np.clip(base * min(2.0, max(0.5, grow)), tc.dt_min, tc.dt_max))
+
+    def _reject(self, dt: float, dt_new: float, why) -> None:
         self.rejected += 1
         self.dt = dt_new
+        log.info("step rejected at t = %.6g (step %d, dt = %.3g): %s; retry with dt = %.3g",
+                 self.state.t, self.state.step, dt, why, dt_new)
         if self.dt < self.case.time.dt_min:
             raise SolverFailure(f"step size below time.dt_min = {self.case.time.dt_min:g} at "
                                 f"t = {self.state.t:.6g}: {why}")
@@ -396,7 +447,7 @@ def _write_fields(rundir, sim: Simulation, pvd, index: int) -> None:
     mesh, pdata, cdata = fields_for_output(sim.stepper, sim.state)
     name = f"fields_{index:05d}.vtu"
     write_vtu(d / name, mesh, pdata, cdata, time=sim.state.t)
-    pvd.add(sim.state.t, d / name)
+    pvd.add(sim.state.t, pathlib.PurePosixPath("fields") / name)   # relative to run.pvd
 
 
 def save_state(path, sim: Simulation) -> None:
@@ -411,66 +462,272 @@ def save_state(path, sim: Simulation) -> None:
     atomic_write_bytes(path, buf.getvalue())
 
 
-def run(case: Case, rundir, quiet: bool = False) -> dict:
-    """Run a case into ``rundir`` (a :class:`~almansi.rundir.RunDirectory`); return the summary."""
-    wall0 = _time.perf_counter()
-    rundir.write_resolved(case)
-    sim = Simulation(case)
+# ---------------------------------------------------------------------- the run
+
+@dataclasses.dataclass
+class RunBook:
+    """Output bookkeeping of a run, saved in its checkpoint (keys ``run.*``)."""
+
+    index: int = 0                # output times written = index of the next shape file
+    n_fields: int = 0             # index of the next fields file
+    max_area_err: float = 0.0     # largest |area error| of any particle at an output time
+    events_done: int = 0          # events (output times, wall stop) completed
+    wall_seconds: float = 0.0     # wall-clock time used so far (over all continuations)
+
+
+def output_events(case: Case) -> tuple[list[float], set[float]]:
+    """The times a run stops at, in order (output times and the wall stop), and the set of
+    output times among them."""
     outputs = output_times(case).tolist()
     stop = case.channel.stop_time
     events = sorted(set(outputs) | {stop}) if stop is not None and stop < case.time.t_end \
         else outputs
-    outputs = set(outputs)
-    max_area_err = 0.0
-    status, message = "completed", ""
-    from .vtk import PvdCollection
-    pvd = PvdCollection(rundir.path / "run.pvd")
-    n_fields = 0
-    if case.output.fields_interval > 0:
-        _write_fields(rundir, sim, pvd, 0)
-        n_fields = 1
-    probes = rundir.timeseries(_probe_columns(case), name="probes.csv") if case.output.probes else None
-    with rundir.timeseries(sim.columns()) as ts:
-        index = 0
+    return events, set(outputs)
+
+
+class _RunLog:
+    """``run.log`` of one run: a file handler on :data:`log` for the duration of a
+    ``with`` block (the logger's level and handlers are put back afterwards)."""
+
+    def __init__(self, path, append: bool):
+        self.path, self.append = pathlib.Path(path), append
+
+    def __enter__(self):
+        self.handler = logging.FileHandler(self.path, mode="a" if self.append else "w",
+                                           encoding="utf-8")
+        self.handler.setFormatter(logging.Formatter("%(asctime)s %(message)s",
+                                                    "%Y-%m-%d %H:%M:%S"))
+        self.level = log.level
+        log.addHandler(self.handler)
+        if log.getEffectiveLevel() > logging.INFO:
+            log.setLevel(logging.INFO)
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if kind is not None and not issubclass(kind, (KeyboardInterrupt, SolverFailure)):
+            log.error("stopped by %s: %s", kind.__name__, " ".join(str(exc).splitlines()))
+        log.removeHandler(self.handler)
+        log.setLevel(self.level)
+        self.handler.close()
+
+
+class _DeferredInterrupt:
+    """While active, a first SIGINT only sets ``requested`` (the run stops at the end of
+    the current step, in a consistent state); a second one raises KeyboardInterrupt at
+    once.  Outside the main thread, or when SIGINT is ignored, nothing is changed."""
+
+    def __enter__(self):
+        self.requested = False
+        self._old = None
+        if threading.current_thread() is threading.main_thread():
+            old = signal.getsignal(signal.SIGINT)
+            if old not in (signal.SIG_IGN, None):
+                self._old = old
+                signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self._old is not None:
+            signal.signal(signal.SIGINT, self._old)
+
+
+def run(case: Case, rundir, quiet: bool = False) -> dict:
+    """Run a case into ``rundir`` (a :class:`~almansi.rundir.RunDirectory`); return the
+    summary.
+
+    Raises :class:`SolverFailure` when the method cannot continue and
+    :class:`KeyboardInterrupt` after an interrupt (in both cases after writing the summary
+    and the checkpoint).
+    """
+    rundir.write_resolved(case)
+    with _RunLog(rundir.path / RUN_LOG, append=False):
+        log.info("almansi %s: run of %s (%d particle(s)) to t_end = %g in %s", __version__,
+                 case.source, len(case.particles), case.time.t_end, rundir.path)
+        sim = Simulation(case)
+        log.info("mesh: %d triangles, %d unknowns", sim.problem.mesh.n_triangles, sim.problem.n)
+        return _time_loop(case, rundir, sim, RunBook(), quiet, resumed=False)
+
+
+def resume(path, quiet: bool = False) -> dict:
+    """Continue the run in directory ``path`` from its ``checkpoint.npz`` to ``t_end``.
+
+    The outputs written after the checkpoint (rows of ``timeseries.csv`` and
+    ``probes.csv`` after its time, later shape and field files, their ``run.pvd``
+    entries) are removed first; the run then writes the same outputs an uninterrupted
+    run would.  ``run.log`` is continued.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A run directory holding ``case.resolved.toml`` and ``checkpoint.npz``.
+    quiet : bool, optional
+        No progress output.
+
+    Returns
+    -------
+    dict
+        The summary (also written to ``summary.json``).
+
+    Raises
+    ------
+    CaseError
+        If ``path`` is not a run directory with a usable checkpoint (one-line message
+        naming the path).
+    SolverFailure, KeyboardInterrupt
+        As :func:`run`.
+    """
+    path = pathlib.Path(path)
+    resolved, ck = path / RESOLVED_CASE, path / CHECKPOINT
+    if not path.is_dir():
+        raise CaseError(f"{path}: not a run directory (no such directory)")
+    for f in (resolved, ck):
+        if not f.is_file():
+            raise CaseError(f"{path}: not a run directory to resume (no {f.name})")
+    case = load_case(resolved)
+    try:
+        snap = load_checkpoint(ck)
+        book = RunBook(**unpack("run", snap, like=dataclasses.asdict(RunBook())))
+    except (CheckpointError, TypeError) as exc:
+        raise CheckpointError(f"{ck}: {exc}") from None
+    rundir = RunDirectory(path)
+    with _RunLog(path / RUN_LOG, append=True):
         try:
-            for t_ev in events:
-                sim.advance_to(t_ev)
-                if stop is not None and abs(t_ev - stop) < 1e-12:
-                    sim.restart_history()
-                if t_ev not in outputs:
-                    continue
-                row = sim.row(wall0)
-                ts.append(row)
-                _write_shapes(rundir, index, sim)
-                if probes is not None:
-                    probes.append(_probe_row(sim))
-                index += 1
-                # fields at the first output time at or after each multiple of the interval
-                fi = case.output.fields_interval
-                if fi > 0 and sim.state.t >= n_fields * fi * (1 - 1e-9):
-                    _write_fields(rundir, sim, pvd, n_fields)
-                    n_fields = int(np.floor(sim.state.t / fi * (1 + 1e-9))) + 1
-                for k in range(len(case.particles)):
-                    max_area_err = max(max_area_err, abs(row[f"p{k}_area_error"]))
-                if not quiet:
-                    shape = "  ".join(f"D{k} {row[f'p{k}_D']:.5f} phi{k} {row[f'p{k}_phi']:6.2f}"
-                                      for k in range(len(case.particles)))
-                    print(f"t = {sim.state.t:9.4f}  step {sim.state.step:6d}  dt {row['dt']:.2e}  "
-                          f"newton {row['newton_iterations']:2d}  {shape}",
-                          file=sys.stderr, flush=True)
-        except SolverFailure as exc:
-            status, message = "failed", str(exc)
-            save_state(rundir.path / "last_good_state.npz", sim)
-            if case.output.fields_interval > 0:
-                _write_fields(rundir, sim, pvd, n_fields)
-            message += f" (last good state at t = {sim.state.t:.6g} in last_good_state.npz)"
-    if probes is not None:
-        probes.close()
+            sim = restore(case, snap)
+        except CheckpointError as exc:
+            raise CheckpointError(f"{ck}: {exc}") from None
+        log.info("almansi %s: resume of %s from the checkpoint at t = %.6g (step %d)",
+                 __version__, path, sim.state.t, sim.state.step)
+        _truncate_outputs(rundir, case, sim.state.t, book)
+        return _time_loop(case, rundir, sim, book, quiet, resumed=True)
+
+
+_INDEXED = re.compile(r"(?:shape|fields)_(\d+)\.(?:csv|vtu)$")
+
+
+def _file_index(name: str) -> int | None:
+    m = _INDEXED.search(name)
+    return int(m.group(1)) if m else None
+
+
+def _truncate_outputs(rundir, case: Case, t: float, book: RunBook) -> None:
+    """Remove what a run wrote after its checkpoint at time ``t``."""
+    from .vtk import PvdCollection
+    root = rundir.path
+    for name in KNOWN_OUTPUTS:                 # temporary files of interrupted writes
+        for tmp in root.glob(f".{name}.*.tmp"):
+            tmp.unlink(missing_ok=True)
+    series = [TIMESERIES] + (["probes.csv"] if case.output.probes else [])
+    for name in series:
+        f = root / name
+        if not f.is_file():
+            raise CaseError(f"{root}: cannot resume: {name} is missing")
+        kept = truncate_timeseries(f, t, max_rows=book.index)
+        if kept != book.index:
+            raise CaseError(f"{f}: cannot resume: {kept} rows up to t = {t:.6g}, the "
+                            f"checkpoint counts {book.index}")
+    for f in sorted((root / "shapes").glob("shape_*.csv")):
+        if (_file_index(f.name) or 0) >= book.index:
+            f.unlink()
+    for f in sorted((root / "fields").glob("*")):
+        k = _file_index(f.name)
+        if (k is not None and k >= book.n_fields) or f.name.endswith(".tmp"):
+            f.unlink()
+    pvd = PvdCollection.read(root / "run.pvd")
+    if pvd.path.is_file():
+        pvd.entries = [(tt, f) for tt, f in pvd.entries
+                       if (_file_index(f) is None or _file_index(f) < book.n_fields)]
+        pvd.write()
+
+
+def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
+               resumed: bool) -> dict:
+    """The time loop of :func:`run` and :func:`resume`: from the state of ``sim`` and the
+    bookkeeping ``book`` to ``t_end``, writing outputs, checkpoints and the summary."""
+    from .vtk import PvdCollection
+    wall0 = _time.perf_counter() - book.wall_seconds
+    events, outputs = output_events(case)
+    stop = case.channel.stop_time
+    fi = case.output.fields_interval
+    ck_every = case.output.checkpoint_interval
+    ck_path = rundir.path / CHECKPOINT
+    status, message = "completed", ""
+    pvd = (PvdCollection.read if resumed else PvdCollection)(rundir.path / "run.pvd")
+    progress = Progress(case.time.t_end, quiet=quiet)
+    progress.start(sim)
+    last_ck = [_time.perf_counter(), None]      # wall time, and what was saved
+
+    def checkpoint(why: str) -> None:
+        key = (sim.state.step, sim.state.t, sim.rejected, sim.remeshes, book.events_done)
+        if last_ck[1] == key:
+            return                                 # nothing new since the last one
+        last_ck[1] = key
+        t0 = _time.perf_counter()
+        saved = dataclasses.replace(book, wall_seconds=t0 - wall0)
+        size = save_checkpoint(ck_path, snapshot(sim) | pack("run", dataclasses.asdict(saved)))
+        last_ck[0] = _time.perf_counter()
+        log.info("checkpoint (%s) at t = %.6g, step %d: %s, %.1f MB in %.2f s", why,
+                 sim.state.t, sim.state.step, ck_path.name, size / 1e6, last_ck[0] - t0)
+
+    probes = (rundir.timeseries(_probe_columns(case), name="probes.csv", append=resumed)
+              if case.output.probes else None)
+    try:
+        with _DeferredInterrupt() as interrupt, \
+                rundir.timeseries(sim.columns(), append=resumed) as ts:
+
+            def on_step(s):
+                if interrupt.requested:
+                    raise KeyboardInterrupt
+                progress.update(s)
+
+            try:
+                if not resumed and fi > 0:
+                    _write_fields(rundir, sim, pvd, 0)
+                    book = dataclasses.replace(book, n_fields=1)
+                for t_ev in events[book.events_done:]:
+                    sim.advance_to(t_ev, on_step)
+                    if stop is not None and abs(t_ev - stop) < 1e-12:
+                        sim.restart_history()
+                        log.info("walls stopped at t = %.6g", sim.state.t)
+                    done = (_write_outputs(rundir, sim, book, ts, probes, pvd, wall0)
+                            if t_ev in outputs else book)
+                    # the event counts as done in one assignment, so that an interrupt
+                    # anywhere leaves a book that a resume can continue from
+                    book = dataclasses.replace(done, events_done=book.events_done + 1)
+                    if t_ev in outputs and (ck_every == 0
+                                            or _time.perf_counter() - last_ck[0] >= ck_every):
+                        checkpoint("output")
+                    if interrupt.requested:
+                        raise KeyboardInterrupt
+            except SolverFailure as exc:
+                status, message = "failed", str(exc)
+                save_state(rundir.path / "last_good_state.npz", sim)
+                if fi > 0:
+                    _write_fields(rundir, sim, pvd, book.n_fields)
+                message += f" (last good state at t = {sim.state.t:.6g} in last_good_state.npz)"
+                checkpoint("solver failure")
+            except KeyboardInterrupt:
+                status = "interrupted"
+                if sim.mid_step:       # a second Ctrl-C inside a step: the state is torn
+                    message = f"interrupted in a step; the last {ck_path.name} was kept"
+                else:
+                    checkpoint("interrupt")
+                    message = f"interrupted; {ck_path.name} continues the run"
+            else:
+                checkpoint("end")
+    finally:
+        if probes is not None:
+            probes.close()
+    progress.close(sim)
     final = sim.row(wall0)
     particles = [{key: final[f"p{k}_{key}"] for key in
                   ("x", "x_unwrapped", "y", "u", "v", "a", "b", "phi", "D", "area",
                    "area_error")}
-                 | {"max_abs_area_error": max_area_err}
+                 | {"max_abs_area_error": book.max_area_err}
                  for k in range(len(case.particles))]
     summary = dict(almansi_version=__version__, status=status, message=message,
                    final_time=sim.state.t, steps=sim.state.step,
@@ -484,6 +741,11 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     if not case.particles:
         summary["couette_error_l2"] = final["couette_error_l2"]
     rundir.write_summary(summary)
+    log.info("status %s at t = %.6g: %d steps, %d rejected, %d remeshes, %.1f s%s", status,
+             sim.state.t, sim.state.step, sim.rejected, sim.remeshes, summary["wall_seconds"],
+             f"; {message}" if message else "")
+    if status == "interrupted":
+        raise KeyboardInterrupt
     if case.output.plots:
         from .plots import plot_run, plot_snapshot
         plot_run(rundir.path)
@@ -491,3 +753,27 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
     if status == "failed":
         raise SolverFailure(message)
     return summary
+
+
+def _write_outputs(rundir, sim: Simulation, book: RunBook, ts, probes, pvd, wall0) -> RunBook:
+    """Everything written at an output time: a row of the time series, the shapes, the
+    probes and (every ``output.fields_interval``) the fields; returns the updated
+    bookkeeping (``book`` itself is not changed)."""
+    case = sim.case
+    row = sim.row(wall0)
+    ts.append(row)
+    _write_shapes(rundir, book.index, sim)
+    if probes is not None:
+        probes.append(_probe_row(sim))
+    # fields at the first output time at or after each multiple of the interval
+    fi = case.output.fields_interval
+    n_fields = book.n_fields
+    if fi > 0 and sim.state.t >= n_fields * fi * (1 - 1e-9):
+        _write_fields(rundir, sim, pvd, n_fields)
+        n_fields = int(np.floor(sim.state.t / fi * (1 + 1e-9))) + 1
+    area_err = max([book.max_area_err] + [abs(row[f"p{k}_area_error"])
+                                          for k in range(len(case.particles))])
+    log.info("output %d: t = %.6g, step %d, dt %.3e, newton %d", book.index + 1, sim.state.t,
+             sim.state.step, row["dt"], row["newton_iterations"])
+    return dataclasses.replace(book, index=book.index + 1, n_fields=n_fields,
+                               max_area_err=area_err)

@@ -250,6 +250,18 @@ class PvdCollection:
         self.path = p if p.suffix == ".pvd" else p / "run.pvd"
         self.entries: list[tuple[float, str]] = []   # (time, file relative to the pvd)
 
+    @classmethod
+    def read(cls, path) -> "PvdCollection":
+        """The collection of an existing ``.pvd`` file (no entries if there is none), to
+        continue it."""
+        import xml.etree.ElementTree as ET
+        pvd = cls(path)
+        if pvd.path.is_file():
+            root = ET.parse(pvd.path).getroot()
+            pvd.entries = [(float(d.get("timestep")), d.get("file"))
+                           for d in root.iter("DataSet")]
+        return pvd
+
     def add(self, time: float, vtu_filename) -> None:
         """Append a time step and rewrite the collection atomically.
 

@@ -35,6 +35,7 @@ def test_defaults():
             case.mesh.wall_size) == (100, 0.5, 0.25, None)
     assert (case.time.t_end, case.time.dt, case.time.scheme) == (10.0, 0.01, "bdf2")
     assert (case.output.directory, case.output.interval) == ("run", 0.5)
+    assert case.output.checkpoint_interval == 120.0
     assert (case.solver.linear, case.solver.newton_tol,
             case.solver.newton_max_iter) == ("superlu", 1e-6, 12)
     assert (case.time.adaptive, case.time.tol, case.channel.stop_time) == (True, 1e-3, None)
@@ -120,6 +121,7 @@ scheme = "bdf1"
 [output]
 directory = "out \\"quoted\\" \\\\ dir"
 interval = 0.1
+checkpoint_interval = 0.0
 
 [solver]
 linear = "pardiso"
@@ -157,6 +159,7 @@ def test_full_case_values(tmp_path):
     assert len(case.particles) == 2
     assert case.particles[1].Ca == 0.125
     assert case.output.directory == 'out "quoted" \\ dir'
+    assert case.output.checkpoint_interval == 0.0
 
 
 # ----------------------------------------------------------------------------- overrides
@@ -298,6 +301,8 @@ BAD = [
     ("dt-zero", "[time]\ndt = 0\n", "time.dt", "must be > 0"),
     ("dt-above-t-end", "[time]\nt_end = 1\ndt = 2\n", "time.dt", "must be <= time.t_end"),
     ("interval-zero", "[output]\ninterval = 0\n", "output.interval", "must be > 0"),
+    ("checkpoint-interval", "[output]\ncheckpoint_interval = -1\n", "output.checkpoint_interval",
+     "must be >= 0"),
     ("directory-empty", '[output]\ndirectory = ""\n', "output.directory", "must not be empty"),
     ("newton-tol-zero", "[solver]\nnewton_tol = 0\n", "solver.newton_tol", "must be > 0"),
     ("newton-iter-zero", "[solver]\nnewton_max_iter = 0\n", "solver.newton_max_iter",

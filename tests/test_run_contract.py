@@ -61,6 +61,8 @@ def test_run_writes_the_contract(tmp_path):
     assert len(list((run / "fields").glob("*.vtu"))) == 3          # t = 0, 0.25, 0.5
     assert "fields_00002.vtu" in (run / "run.pvd").read_text()
     assert (run / "plots" / "deformation.png").stat().st_size > 1000
+    assert (run / "checkpoint.npz").is_file()
+    assert "status completed" in (run / "run.log").read_text().splitlines()[-1]
 
 
 def test_numerical_failure_exits_3_and_keeps_the_last_good_state(tmp_path):
@@ -74,3 +76,5 @@ def test_numerical_failure_exits_3_and_keeps_the_last_good_state(tmp_path):
     st = np.load(run / "last_good_state.npz")
     assert float(st["t"]) == s["final_time"] > 0
     assert np.all(np.isfinite(st["U"]))
+    assert "checkpoint (solver failure)" in (run / "run.log").read_text()
+    assert (run / "checkpoint.npz").is_file()
