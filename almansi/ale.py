@@ -166,9 +166,18 @@ class MeshMotion:
         """Mesh velocity at every vertex, ``(n_v, 2)``; ``vel_nodes (n_n, 2)``."""
         if self._lu is None:
             self.refactor(mesh)
+        surf = self.surface_velocity(mesh, vel_nodes) if self.surface.size else None
+        return self.extend(mesh, surf)
+
+    def extend(self, mesh: Mesh, surface_values) -> np.ndarray:
+        """The field ``(n_v, 2)`` that solves the mesh-motion equation with
+        ``surface_values (n_surf, 2)`` on the surfaces (concatenated loops) and zero on
+        the walls and periodic sides: a mesh velocity, or a displacement."""
+        if self._lu is None:
+            self.refactor(mesh)
         w = np.zeros((mesh.vertices.shape[0], 2))
         if self.surface.size:
-            w[self.surface] = self.surface_velocity(mesh, vel_nodes)
+            w[self.surface] = surface_values
         rhs = -(self._K_fb @ w[self.bound])
         w[self.free] = self._lu.solve(np.ascontiguousarray(rhs))
         return w

@@ -200,31 +200,16 @@ class Simulation:
                           plan=plan, gap_elements=m.gap_elements)
         new_problem = build_problem(self.case, new_mesh)
         proj = Projector(self.problem, self.state.X, new_problem, plan)
-        memo: dict[int, np.ndarray] = {}
-
-        def level(a, how):
-            if a is None:
-                return None
-            if id(a) not in memo:
-                memo[id(a)] = how(a)
-            return memo[id(a)]
-
-        def moved(st: State) -> State:
-            return State(t=st.t, step=st.step, U=level(st.U, proj.unknowns),
-                         X=level(st.X, proj.vertices), U_prev=level(st.U_prev, proj.unknowns),
-                         X_prev=level(st.X_prev, proj.vertices), dt_prev=st.dt_prev)
-
-        # The scheme keeps its levels (U_prev, X_prev) and continues.  The error estimate
-        # and the predictor restart from the levels computed on the new mesh: the
-        # projected levels differ from the new mesh's own discrete solution by the
-        # difference of the two discretization errors, and the new mesh moves with its
-        # own mesh velocity from here on (the nodal series bend at the remesh); an
-        # extrapolation across either would read as a large local error.
-        state = moved(self.state)
+        new_stepper = self._stepper(new_problem)
+        state = self._project_levels(self.state, proj)
         new_problem.impose(state.U, state.t)
         self.newton.invalidate()
         # everything made first, then swapped in together
-        self.problem, self.stepper, self.state = new_problem, self._stepper(new_problem), state
+        self.problem, self.stepper, self.state = new_problem, new_stepper, state
+        # The scheme keeps its previous level; the error estimate and the predictor
+        # restart from levels computed on the new mesh, since the projected levels carry
+        # the old mesh's discretization error, which an extrapolation across the remesh
+        # would read as a large local error.
         self.history = deque([], maxlen=3)
         self._err_slots = self._error_slots()
         self._surface = np.concatenate(new_mesh.surfaces)
@@ -235,6 +220,18 @@ class Simulation:
         self.last_remesh_reason = reason
         log.info("remesh %d at t = %.6g (step %d): %s; %d -> %d triangles", self.remeshes,
                  state.t, state.step, reason, old_triangles, new_mesh.n_triangles)
+
+    @staticmethod
+    def _project_levels(st: State, proj: Projector) -> State:
+        """The state and its previous level on the new mesh (:class:`Projector`: the new
+        vertices follow the old mesh's motion between the levels).  Measured on two
+        particles passing each other, extending the surface history into the new mesh
+        by its own mesh-motion equation instead made no difference to the step sizes
+        after a remesh."""
+        prev = (None, None) if st.U_prev is None else (proj.unknowns(st.U_prev),
+                                                      proj.vertices(st.X_prev))
+        return State(t=st.t, step=st.step, U=proj.unknowns(st.U), X=proj.new.vertices.copy(),
+                     U_prev=prev[0], X_prev=prev[1], dt_prev=st.dt_prev)
 
     # ------------------------------------------------------------------ gaps
     def gap_check(self, state: State) -> tuple[str, str]:

@@ -169,7 +169,11 @@ def main(argv=None):
     text = "\n".join(out) + "\n"
     print(text)
     if a.write:
-        pathlib.Path(__file__).resolve().parents[1].joinpath("docs", "validation.md").write_text(text)
+        doc = pathlib.Path(__file__).resolve().parents[1].joinpath("docs", "validation.md")
+        old = doc.read_text() if doc.exists() else ""
+        begin = "<!-- multi:begin -->"          # the many-particle section is kept
+        keep = old[old.index(begin):] if begin in old else ""
+        doc.write_text(text.rstrip("\n") + ("\n\n" + keep if keep else "\n"))
 
 
 if __name__ == "__main__":

@@ -1,0 +1,320 @@
+"""Many particles: the paper's two-particle run (section 3.5), finite Re (section 3.6),
+a six-particle robustness run and the cost of a remesh.
+
+Each part runs on its own and stores its figures in ``docs/data/multi_<part>.json``;
+``report`` turns whatever is stored into the markdown section of docs/validation.md
+(between the ``multi`` markers) and the figures in docs/figures/.
+
+    python tools/validate_multi.py two     [--nodes 150]   # two particles to t = 60
+    python tools/validate_multi.py single  [--nodes 150]   # its one-particle reference
+    python tools/validate_multi.py re      [--nodes 150]   # Re = 5, 10, 20, 50
+    python tools/validate_multi.py six     [--nodes 150]   # 6 particles, 50 shear times
+    python tools/validate_multi.py bench   [--nodes 150]   # remesh + projection vs a step
+    python tools/validate_multi.py report                  # write the docs
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import statistics
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data"
+FIGS = ROOT / "docs" / "figures"
+sys.path.insert(0, str(ROOT))
+
+from almansi.case import case_from_dict  # noqa: E402
+from almansi.rundir import RunDirectory  # noqa: E402
+from almansi.simulation import Simulation, SolverFailure, run  # noqa: E402
+
+
+def mesh_keys(nodes: int) -> dict:
+    """Element sizes scaled with the surface resolution (150 nodes: the paper's)."""
+    s = 150.0 / nodes
+    return {"surface_nodes": nodes, "far_size": min(0.5, 0.25 * s), "grading": 0.2}
+
+
+def _run(d: dict, out: pathlib.Path):
+    case = case_from_dict(d, source="validate_multi")
+    t0 = time.perf_counter()
+    try:
+        summary = run(case, RunDirectory.create(out, force=True), quiet=True)
+    except SolverFailure as exc:
+        summary = json.loads((out / "summary.json").read_text())
+        summary["message"] = str(exc)
+    wall = time.perf_counter() - t0
+    ts = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    return summary, ts, wall
+
+
+def _save(name: str, data: dict) -> None:
+    DATA.mkdir(parents=True, exist_ok=True)
+    (DATA / f"multi_{name}.json").write_text(json.dumps(data, indent=1, default=float))
+    print(json.dumps({k: v for k, v in data.items() if not isinstance(v, list)}, indent=1,
+                     default=float))
+
+
+def part_two(a):
+    d = {"flow": {"Re": 0.1, "Ca": 0.25}, "channel": {"H": 4.0, "L": 8.0},
+         "particles": [{"center": [3.0, 2.5]}, {"center": [5.0, 1.5]}],
+         "mesh": mesh_keys(a.nodes), "time": {"t_end": a.t_end, "dt": 0.01},
+         "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False,
+                    "checkpoint_interval": 0.0}}
+    out = pathlib.Path(a.workdir) / "two"
+    summary, ts, wall = _run(d, out)
+    p = summary["particles"]
+    L = 8.0
+    dx = abs(p[0]["x"] - p[1]["x"]) % L
+    dx = min(dx, L - dx)
+    _save("two", dict(nodes=a.nodes, status=summary["status"], message=summary["message"],
+                      final_time=summary["final_time"], wall_seconds=wall,
+                      steps=summary["steps"], remeshes=summary["remeshes"],
+                      rejected=summary["rejected_steps"],
+                      y0=p[0]["y"], y1=p[1]["y"], x_separation=dx, D0=p[0]["D"], D1=p[1]["D"],
+                      phi0=p[0]["phi"], phi1=p[1]["phi"],
+                      max_area_error=max(q["max_abs_area_error"] for q in p),
+                      t=ts["time"].tolist(),
+                      x0=ts["p0_x_unwrapped"].tolist(), x1=ts["p1_x_unwrapped"].tolist(),
+                      y0_t=ts["p0_y"].tolist(), y1_t=ts["p1_y"].tolist(),
+                      D0_t=ts["p0_D"].tolist(), D1_t=ts["p1_D"].tolist()))
+
+
+def part_single(a):
+    d = {"flow": {"Re": 0.1, "Ca": 0.25}, "channel": {"H": 4.0, "L": 4.0},
+         "particles": [{"center": [2.0, 2.0]}], "mesh": mesh_keys(a.nodes),
+         "time": {"t_end": 30.0, "dt": 0.01},
+         "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
+    summary, ts, wall = _run(d, pathlib.Path(a.workdir) / "single")
+    p = summary["particles"][0]
+    _save("single", dict(nodes=a.nodes, status=summary["status"], D=p["D"], phi=p["phi"],
+                         wall_seconds=wall, D_drift_last10=float(np.ptp(ts["p0_D"][-20:]))))
+
+
+def part_re(a):
+    rows = []
+    shapes = {}
+    for Re in (5.0, 10.0, 20.0, 50.0):
+        d = {"flow": {"Re": Re, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+             "particles": [{"center": [8.0, 4.0]}], "mesh": mesh_keys(a.nodes),
+             "time": {"t_end": a.t_end_re, "dt": 0.01},
+             "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
+        out = pathlib.Path(a.workdir) / f"re{Re:g}"
+        summary, ts, wall = _run(d, out)
+        p = summary["particles"][0]
+        last = ts["time"] > ts["time"][-1] - 5.0
+        rows.append(dict(Re=Re, status=summary["status"], message=summary["message"],
+                         final_time=summary["final_time"], D=p["D"], phi=p["phi"],
+                         D_range_last5=float(np.ptp(ts["p0_D"][last])),
+                         max_area_error=p["max_abs_area_error"], steps=summary["steps"],
+                         remeshes=summary["remeshes"], wall_seconds=wall))
+        files = sorted((out / "shapes").glob("shape_*.csv"))
+        xy = np.genfromtxt(files[-1], delimiter=",", skip_header=2)[:, 1:3]
+        shapes[f"{Re:g}"] = xy.tolist()
+        print(rows[-1], flush=True)
+    _save("re", dict(nodes=a.nodes, rows=rows, shapes=shapes))
+
+
+def six_centers(seed: int = 7, n: int = 6, L: float = 16.0, H: float = 8.0):
+    """Random non-overlapping centres: at least 0.25 diameters apart (periodic), at
+    least 0.25 diameters from the walls."""
+    rng = np.random.default_rng(seed)
+    out = []
+    while len(out) < n:
+        c = rng.uniform([0.0, 0.75], [L, H - 0.75])
+        ok = True
+        for q in out:
+            dx = abs(c[0] - q[0]) % L
+            if np.hypot(min(dx, L - dx), c[1] - q[1]) < 1.25:
+                ok = False
+        if ok:
+            out.append([float(c[0]), float(c[1])])
+    return out
+
+
+def part_six(a):
+    d = {"flow": {"Re": 0.1, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+         "particles": [{"center": c} for c in six_centers()], "mesh": mesh_keys(a.nodes),
+         "time": {"t_end": 50.0, "dt": 0.01},
+         "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False,
+                    "checkpoint_interval": 0.0}}
+    out = pathlib.Path(a.workdir) / "six"
+    summary, ts, wall = _run(d, out)
+    from almansi.gaps import thinnest_gaps
+    # the thinnest particle-particle gap over the run, from the stored shapes
+    gmin = np.inf
+    for f in sorted((out / "shapes").glob("shape_*.csv")):
+        s = np.genfromtxt(f, delimiter=",", skip_header=2)
+        polys = [s[s[:, 0] == k, 1:3] for k in range(6)]
+        gmin = min(gmin, min(g.width for g in thinnest_gaps(polys, 16.0, 8.0) if g.b >= 0))
+    crossings = int(sum(abs(np.floor(ts[f"p{k}_x_unwrapped"][-1] / 16.0)
+                            - np.floor(ts[f"p{k}_x_unwrapped"][0] / 16.0)) for k in range(6)))
+    _save("six", dict(nodes=a.nodes, status=summary["status"], message=summary["message"],
+                      final_time=summary["final_time"], wall_seconds=wall,
+                      steps=summary["steps"], remeshes=summary["remeshes"],
+                      max_area_error=max(q["max_abs_area_error"] for q in summary["particles"]),
+                      thinnest_gap=float(gmin), periodic_crossings=crossings,
+                      centers=six_centers()))
+
+
+def part_bench(a):
+    """Median cost of one remesh + projection against one time step, single particle at
+    paper resolution (H = 8, L = 16), after the flow has developed."""
+    d = {"flow": {"Re": 0.125, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+         "particles": [{"center": [8.0, 4.0]}], "mesh": mesh_keys(a.nodes),
+         "time": {"t_end": 10.0, "dt": 0.01}}
+    sim = Simulation(case_from_dict(d))
+    sim.advance_to(2.0)
+    steps = []
+    for _ in range(15):
+        t0 = time.perf_counter()
+        sim.advance_to(sim.state.t + sim.dt)
+        steps.append(time.perf_counter() - t0)
+    remeshes = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        sim.remesh_now("benchmark")
+        remeshes.append(time.perf_counter() - t0)
+    first = []
+    for _ in range(3):      # the step after a remesh pays the new pattern and factorization
+        t0 = time.perf_counter()
+        sim.advance_to(sim.state.t + sim.dt)
+        first.append(time.perf_counter() - t0)
+        sim.remesh_now("benchmark")
+    _save("bench", dict(nodes=a.nodes, triangles=int(sim.problem.mesh.n_triangles),
+                        step_median=statistics.median(steps),
+                        remesh_median=statistics.median(remeshes),
+                        first_step_after_remesh_median=statistics.median(first)))
+
+
+# ---------------------------------------------------------------------- report
+def _load(name):
+    f = DATA / f"multi_{name}.json"
+    return json.loads(f.read_text()) if f.exists() else None
+
+
+def _figures(two, re_):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    FIGS.mkdir(parents=True, exist_ok=True)
+    if two:
+        fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        for k in (0, 1):
+            ax[0].plot(two["t"], two[f"y{k}_t"], label=f"particle {k}")
+            ax[1].plot(two["t"], two[f"x{k}"], label=f"particle {k}")
+        ax[0].set_ylabel("y")
+        ax[0].axhline(2.0, color="0.7", lw=0.8)
+        ax[1].set_ylabel("x (unwrapped)")
+        ax[1].set_xlabel("t")
+        ax[0].legend()
+        fig.suptitle(f"Two particles, H = 4, L = 8, Re = 0.1, Ca = 0.25 ({two['nodes']} nodes)")
+        fig.tight_layout()
+        fig.savefig(FIGS / "two_particles.png", dpi=120)
+        plt.close(fig)
+    if re_:
+        fig, ax = plt.subplots(1, len(re_["shapes"]), figsize=(11, 3))
+        for axi, (Re, xy) in zip(np.atleast_1d(ax), re_["shapes"].items()):
+            xy = np.asarray(xy)
+            c = xy.mean(0)
+            axi.fill(xy[:, 0] - c[0], xy[:, 1] - c[1], alpha=0.4)
+            axi.plot(np.append(xy[:, 0], xy[0, 0]) - c[0], np.append(xy[:, 1], xy[0, 1]) - c[1])
+            axi.set_aspect("equal")
+            axi.set_xlim(-0.9, 0.9)
+            axi.set_ylim(-0.6, 0.6)
+            axi.set_title(f"Re = {Re}")
+        fig.suptitle("Ca = 0.2, final shapes")
+        fig.tight_layout()
+        fig.savefig(FIGS / "finite_re_shapes.png", dpi=120)
+        plt.close(fig)
+
+
+def report(_a):
+    two, single, re_, six, bench = (_load(n) for n in ("two", "single", "re", "six", "bench"))
+    _figures(two, re_)
+    lines = ["## Many particles (tools/validate_multi.py)", ""]
+    if two:
+        lines += [f"**Two particles** (H = 4, L = 8, Re = 0.1, Ca = 0.25, centers (3, 2.5) and "
+                  f"(5, 1.5), {two['nodes']} surface nodes each), `python tools/validate_multi.py "
+                  f"two`: status {two['status']} at t = {two['final_time']:.4g}, "
+                  f"{two['steps']} steps, {two['remeshes']} remeshes "
+                  f"({100 * two['remeshes'] / max(two['final_time'], 1e-9):.0f} per 100 time "
+                  f"units), {two['rejected']} rejected steps, wall {two['wall_seconds']:.0f} s.",
+                  "", "| quantity | value | target |", "|---|---|---|",
+                  f"| final y of the particles | {two['y0']:.4f}, {two['y1']:.4f} | 2 +/- 0.05 |",
+                  f"| final x separation | {two['x_separation']:.4f} | 4 +/- 0.1 |",
+                  f"| final D | {two['D0']:.4f}, {two['D1']:.4f} | within 2% of one particle's |",
+                  f"| max area error | {two['max_area_error']:.2e} | |"]
+        if two["message"]:
+            lines += ["", f"Message: {two['message']}"]
+        lines += ["", "![two particles](figures/two_particles.png)", ""]
+    if single:
+        lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single`): D = "
+                  f"{single['D']:.4f}, phi = {single['phi']:.2f} deg "
+                  f"(status {single['status']})."]
+        if two:
+            lines += [f"Relative difference of the two-particle D: "
+                      f"{abs(two['D0'] / single['D'] - 1):.2%}, "
+                      f"{abs(two['D1'] / single['D'] - 1):.2%}."]
+        lines += [""]
+    if re_:
+        lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes), "
+                  "`python tools/validate_multi.py re`:", "",
+                  "| Re | status | t | D | phi (deg) | D range, last 5 | max area error | steps "
+                  "| wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+        for r in re_["rows"]:
+            lines.append(f"| {r['Re']:g} | {r['status']} | {r['final_time']:.4g} | {r['D']:.4f} "
+                         f"| {r['phi']:.2f} | {r['D_range_last5']:.1e} | "
+                         f"{r['max_area_error']:.1e} | {r['steps']} | {r['wall_seconds']:.0f} |")
+        lines += ["", "![finite Re shapes](figures/finite_re_shapes.png)", ""]
+    if six:
+        lines += [f"**Six particles** (H = 8, L = 16, Re = 0.1, Ca = 0.2, random centers, "
+                  f"{six['nodes']} surface nodes), `python tools/validate_multi.py six`: "
+                  f"status {six['status']} at t = {six['final_time']:.4g}; "
+                  f"max area error {six['max_area_error']:.2e} (target < 5e-3); thinnest gap "
+                  f"{six['thinnest_gap']:.4f} diameters; {six['periodic_crossings']} periodic "
+                  f"crossings; {six['remeshes']} remeshes; {six['steps']} steps; wall "
+                  f"{six['wall_seconds']:.0f} s."]
+        if six["message"]:
+            lines += ["", f"Message: {six['message']}"]
+        lines += [""]
+    if bench:
+        lines += [f"**Remesh cost** ({bench['nodes']} surface nodes, {bench['triangles']} "
+                  f"triangles), `python tools/validate_multi.py bench`: one remesh + projection "
+                  f"{bench['remesh_median']:.3f} s (median of 5) against a time step "
+                  f"{bench['step_median']:.3f} s (median of 15), ratio "
+                  f"{bench['remesh_median'] / bench['step_median']:.1f}; the first step after "
+                  f"a remesh {bench['first_step_after_remesh_median']:.3f} s (new pattern and "
+                  f"factorization).", ""]
+    section = "\n".join(lines)
+    doc = ROOT / "docs" / "validation.md"
+    text = doc.read_text() if doc.exists() else ""
+    begin, end = "<!-- multi:begin -->", "<!-- multi:end -->"
+    if begin in text:
+        text = text[:text.index(begin)] + text[text.index(end) + len(end):].lstrip("\n")
+    doc.write_text(text.rstrip("\n") + f"\n\n{begin}\n{section}\n{end}\n")
+    print(section)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("part", choices=("two", "single", "re", "six", "bench", "report"))
+    ap.add_argument("--nodes", type=int, default=150, help="surface nodes per particle")
+    ap.add_argument("--t-end", type=float, default=60.0, help="end time of the two-particle run")
+    ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
+    ap.add_argument("--workdir", default=None, help="where the runs go (default: a temp dir)")
+    a = ap.parse_args(argv)
+    if a.workdir is None:
+        a.workdir = tempfile.mkdtemp(prefix="almansi_multi_")
+    {"two": part_two, "single": part_single, "re": part_re, "six": part_six,
+     "bench": part_bench, "report": report}[a.part](a)
+
+
+if __name__ == "__main__":
+    main()
