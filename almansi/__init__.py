@@ -1,2 +1,124 @@
-"""almansi: soft elastic particles in viscous shear flow (2D, monolithic ALE FEM)."""
+"""almansi: soft elastic particles in viscous shear flow (2D, monolithic ALE FEM).
+
+The Python API (the heavy modules are imported only when a function needs them):
+
+``load_case(path, overrides=())``
+    read and validate a case file (:class:`almansi.case.Case`);
+``run(case_or_path, out=None, force=False, quiet=True, overrides=())``
+    run a case into a new run directory and return its summary;
+``read_run(path)``
+    the results of a run directory (:class:`almansi.results.RunResults`).
+
+Errors: :class:`CaseError` (invalid input, one-line message) and :class:`SolverFailure`
+(the numerical method could not continue).
+"""
+from __future__ import annotations
+
 __version__ = "0.1.0"
+
+__all__ = ["CaseError", "SolverFailure", "__version__", "load_case", "read_run", "run"]
+
+
+def load_case(path, overrides=()):
+    """Read and validate a case file.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``case.toml`` file, or a directory holding one.
+    overrides : sequence of str, optional
+        ``section.key=value`` items, as for ``--set`` (``"flow.Re=0.5"``).
+
+    Returns
+    -------
+    almansi.case.Case
+
+    Raises
+    ------
+    CaseError
+        If the file is missing or unreadable, or the case is invalid.
+    """
+    from .case import load_case as _load_case
+    return _load_case(path, overrides=overrides)
+
+
+def run(case_or_path, out=None, force: bool = False, quiet: bool = True, overrides=()) -> dict:
+    """Run a case to its ``time.t_end`` into a new run directory.
+
+    Parameters
+    ----------
+    case_or_path : almansi.case.Case, str or os.PathLike
+        A case, or a case file (or a directory holding ``case.toml``).
+    out : str or os.PathLike, optional
+        The run directory (default: ``output.directory`` of the case, relative to the
+        case file's folder).
+    force : bool, optional
+        Reuse a non-empty run directory, replacing earlier outputs.
+    quiet : bool, optional
+        No progress lines on stderr (default).
+    overrides : sequence of str, optional
+        ``section.key=value`` items applied to the case before it runs.
+
+    Returns
+    -------
+    dict
+        The run's ``summary.json``.
+
+    Raises
+    ------
+    CaseError
+        If the case is invalid or the run directory cannot be created (nothing is left
+        behind then).
+    SolverFailure
+        If the run stopped early; the run directory keeps the partial results, a
+        ``summary.json`` with status "failed" and ``last_good_state.npz``.
+    """
+    import pathlib
+
+    from .case import Case, override_case
+    from .case import load_case as _load_case
+    from .rundir import RunDirectory
+
+    if isinstance(case_or_path, Case):
+        case = override_case(case_or_path, overrides) if overrides else case_or_path
+    else:
+        case = _load_case(case_or_path, overrides=overrides)
+    rundir = RunDirectory.create(case.output_path() if out is None else pathlib.Path(out),
+                                 force=force)
+    try:
+        from .simulation import run as _run
+    except ImportError:
+        rundir.discard()
+        raise
+    return _run(case, rundir, quiet=quiet)
+
+
+def read_run(path):
+    """The results of a run directory: case, summary, time series, shapes.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A run directory (it holds ``case.resolved.toml``).
+
+    Returns
+    -------
+    almansi.results.RunResults
+
+    Raises
+    ------
+    CaseError
+        If ``path`` is not a run directory or its files cannot be read.
+    """
+    from .results import read_run as _read_run
+    return _read_run(path)
+
+
+def __getattr__(name):
+    if name == "CaseError":
+        from .case import CaseError
+        return CaseError
+    if name == "SolverFailure":
+        from .simulation import SolverFailure
+        return SolverFailure
+    raise AttributeError(f"module 'almansi' has no attribute {name!r}")

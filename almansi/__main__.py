@@ -1,4 +1,5 @@
 """``python -m almansi``: see :mod:`almansi.cli`."""
 from .cli import main
 
-raise SystemExit(main())
+if __name__ == "__main__":  # not when a worker process re-imports the main module
+    raise SystemExit(main())

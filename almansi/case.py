@@ -501,6 +501,30 @@ def apply_overrides(d: dict, overrides, source: str = "--set") -> dict:
     return d
 
 
+def override_case(case: Case, overrides) -> Case:
+    """A copy of ``case`` with ``section.key=value`` overrides applied and validated.
+
+    Parameters
+    ----------
+    case : Case
+    overrides : iterable of str
+        As for :func:`apply_overrides`.
+
+    Returns
+    -------
+    Case
+        A new case with the same ``source`` and ``base_dir``.
+
+    Raises
+    ------
+    CaseError
+        If an override is malformed or makes the case invalid.
+    """
+    d = tomllib.loads(case_to_toml(case))
+    apply_overrides(d, overrides, source=case.source)
+    return case_from_dict(d, source=case.source, base_dir=case.base_dir)
+
+
 def _parse_value(raw: str):
     """A TOML value, or ``raw`` itself when it is not one."""
     try:

@@ -1,7 +1,12 @@
-"""Command line: ``python -m almansi PATH [options]`` runs one case.
+"""Command line: ``python -m almansi COMMAND ...``.
 
-Exit status: 0 success, 2 invalid case or unusable run directory (one line on stderr,
-nothing written), 3 solver failure, 130 interrupted.
+Commands: ``run`` (the default: ``python -m almansi PATH`` is ``python -m almansi run
+PATH``), ``resume``, ``plot``, ``sweep`` and ``cases``.
+
+Exit status: 0 done, 2 bad input (an invalid case or sweep, a path that is not a run
+directory, an unusable output directory: one line ``almansi: error: <file>: <key>:
+<what>`` on stderr, nothing written), 3 numerical failure (for a sweep: a point did not
+complete), 130 interrupted.
 """
 from __future__ import annotations
 
@@ -10,13 +15,69 @@ import pathlib
 import sys
 
 from . import __version__
-from .case import CaseError, case_to_toml, load_case
-from .rundir import RunDirectory
+from .case import CASE_FILE, CaseError, case_to_toml, load_case
+from .rundir import TIMESERIES, RunDirectory, check_run_directory
+
+COMMANDS = ("run", "resume", "plot", "sweep", "cases")
+#: the shipped cases: ``cases/`` beside the package
+CASES_DIR = pathlib.Path(__file__).resolve().parents[1] / "cases"
 
 EXAMPLE = """\
+examples:
+  python -m almansi cases/quickstart                      # run a case (same as 'run')
+  python -m almansi run cases/single_re0.125 --set flow.Re=0.5 --out runs/re0.5
+  python -m almansi run cases/quickstart/case.toml --dry-run
+  python -m almansi resume runs/re0.5                     # continue a stopped run
+  python -m almansi plot cases/quickstart/run             # redraw plots/ of a run
+  python -m almansi sweep cases/ca_sweep/sweep.toml --workers 2
+  python -m almansi cases                                 # list the shipped cases
+
+'python -m almansi COMMAND --help' describes each command.
+exit status: 0 done, 2 bad input (one line on stderr, nothing written),
+3 numerical failure, 130 interrupted.
+"""
+
+RUN_EXAMPLE = """\
+examples:
+  python -m almansi run cases/quickstart
+  python -m almansi run cases/single_re0.125 --set flow.Re=0.5 --set particles.0.diameter=1.2
+  python -m almansi run cases/quickstart/case.toml --dry-run
+  python -m almansi cases/quickstart --out runs/q --force   # 'run' may be left out
+"""
+
+RESUME_EXAMPLE = """\
+examples:
+  python -m almansi resume cases/quickstart/run
+  python -m almansi resume runs/re0.5 --quiet
+"""
+
+PLOT_EXAMPLE = """\
+examples:
+  python -m almansi plot cases/quickstart/run     # writes cases/quickstart/run/plots/*.png
+"""
+
+SWEEP_EXAMPLE = """\
+sweep file:
+  base = "case.toml"            # the base case, relative to the sweep file
+  mode = "product"              # product (all combinations) | zip (i-th with i-th)
+  directory = "sweep"           # output root, relative to the sweep file
+  [parameters]
+  "flow.Ca" = [0.02, 0.05, 0.1] # dotted keys as for --set, each a list
+
+examples:
+  python -m almansi sweep cases/ca_sweep/sweep.toml                 # local cluster
+  python -m almansi sweep cases/re_sweep/sweep.toml --workers 1
+  python -m almansi sweep cases/ca_sweep/sweep.toml --scheduler tcp://127.0.0.1:8786
+
+Each point runs in <directory>/<key=value,...>/; points completed earlier are skipped
+(--force runs them again).  <directory>/sweep.csv and sweep.png collect the results.
+"""
+
+CASES_EXAMPLE = f"""\
 example:
-  python -m almansi cases/single --set flow.Re=0.5 --set particles.0.diameter=1.2
-  python -m almansi cases/single/case.toml --dry-run
+  python -m almansi cases
+
+The shipped cases live in {CASES_DIR}.
 """
 
 
@@ -27,24 +88,59 @@ def build_parser() -> argparse.ArgumentParser:
     -------
     argparse.ArgumentParser
     """
+    fmt = argparse.RawDescriptionHelpFormatter
     parser = argparse.ArgumentParser(
         prog="almansi",
-        description="Run an almansi case: soft elastic particles in a periodic shear channel.",
-        epilog=EXAMPLE, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("path", metavar="PATH",
-                        help="case.toml file, or a directory holding one")
-    parser.add_argument("--out", metavar="DIR",
-                        help="run directory (default: output.directory of the case, "
-                             "relative to the case file's folder)")
-    parser.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="SECTION.KEY=VALUE",
-                        help="override a case value (TOML syntax, e.g. flow.Re=0.5); repeatable")
-    parser.add_argument("--dry-run", action="store_true",
-                        help="print the resolved case as TOML and exit without running")
-    parser.add_argument("--force", action="store_true",
-                        help="reuse a non-empty run directory, replacing earlier outputs")
-    parser.add_argument("--quiet", action="store_true", help="no progress output")
+        description="almansi: soft elastic particles in a periodic shear channel.",
+        epilog=EXAMPLE, formatter_class=fmt)
     parser.add_argument("--version", action="version", version=f"almansi {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    p = sub.add_parser("run", help="run a case (the default command)", epilog=RUN_EXAMPLE,
+                       formatter_class=fmt, description="Run a case into a run directory.")
+    p.add_argument("path", metavar="PATH", help="case.toml file, or a directory holding one")
+    p.add_argument("--out", metavar="DIR",
+                   help="run directory (default: output.directory of the case, "
+                        "relative to the case file's folder)")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="SECTION.KEY=VALUE",
+                   help="override a case value (TOML syntax, e.g. flow.Re=0.5); repeatable")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the resolved case as TOML and exit without running")
+    p.add_argument("--force", action="store_true",
+                   help="reuse a non-empty run directory, replacing earlier outputs")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    p = sub.add_parser("resume", help="continue a stopped run in its run directory",
+                       epilog=RESUME_EXAMPLE, formatter_class=fmt,
+                       description="Continue a run that stopped (interrupted or failed) from "
+                                   "the state it saved, in the same run directory.")
+    p.add_argument("rundir", metavar="RUNDIR", help="the run directory")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    p = sub.add_parser("plot", help="redraw the plots of a run directory",
+                       epilog=PLOT_EXAMPLE, formatter_class=fmt,
+                       description="Regenerate RUNDIR/plots/ from the files of the run "
+                                   "(timeseries.csv, shapes/).")
+    p.add_argument("rundir", metavar="RUNDIR", help="the run directory")
+
+    p = sub.add_parser("sweep", help="run a parameter sweep", epilog=SWEEP_EXAMPLE,
+                       formatter_class=fmt,
+                       description="Run every point of a sweep file, in parallel on "
+                                   "dask.distributed (pip install 'almansi[sweep]'), or one "
+                                   "after another without it.")
+    p.add_argument("path", metavar="SWEEP.toml", help="sweep file, or a directory holding one")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="use a running dask scheduler (default: start a local cluster)")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="worker processes of the local cluster (default: one per core)")
+    p.add_argument("--force", action="store_true", help="run points completed earlier again")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+
+    sub.add_parser("cases", help="list the shipped cases", epilog=CASES_EXAMPLE,
+                   formatter_class=fmt,
+                   description="List the shipped cases and sweeps, one a line: name and "
+                               "what it reproduces.")
     return parser
 
 
@@ -55,6 +151,13 @@ def _fail(message: str, status: int) -> int:
 
 def _is_solver_failure(exc: BaseException) -> bool:
     return any(cls.__name__ == "SolverFailure" for cls in type(exc).__mro__)
+
+
+def _with_command(argv: list[str]) -> list[str]:
+    """Insert ``run`` when no command is given (``python -m almansi PATH ...``)."""
+    if not argv or argv[0] in COMMANDS or argv[0] in ("-h", "--help", "--version"):
+        return argv
+    return ["run", *argv]
 
 
 def main(argv=None) -> int:
@@ -70,7 +173,16 @@ def main(argv=None) -> int:
     int
         Exit status.
     """
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(_with_command(argv))
+    return {"run": cmd_run, "resume": cmd_resume, "plot": cmd_plot, "sweep": cmd_sweep,
+            "cases": cmd_cases}[args.command](args)
+
+
+# ----------------------------------------------------------------------------- commands
+
+def cmd_run(args) -> int:
+    """``run PATH``: run one case."""
     try:
         case = load_case(args.path, overrides=args.overrides)
     except CaseError as exc:
@@ -90,16 +202,126 @@ def main(argv=None) -> int:
     except ImportError as exc:
         rundir.discard()
         return _fail(f"the solver cannot be loaded: {exc}", 1)
+    status = _solve(lambda: run(case, rundir, quiet=args.quiet), rundir.path)
+    if status == 0:
+        print(f"almansi: run directory {rundir.path}")
+    return status
+
+
+def _solve(call, path) -> int:
+    """Call a run and map its outcome to an exit status."""
     try:
-        run(case, rundir, quiet=args.quiet)
+        call()
     except KeyboardInterrupt:
-        print(f"almansi: interrupted; partial results in {rundir.path}", file=sys.stderr)
+        print(f"almansi: interrupted; partial results in {path}", file=sys.stderr)
         return 130
     except CaseError as exc:
         return _fail(exc, 2)
     except Exception as exc:
         if _is_solver_failure(exc):
-            return _fail(f"solver failure: {exc} (partial results in {rundir.path})", 3)
+            return _fail(f"solver failure: {exc} (partial results in {path})", 3)
         raise
-    print(f"almansi: run directory {rundir.path}")
+    return 0
+
+
+def cmd_resume(args) -> int:
+    """``resume RUNDIR``: continue a stopped run (``almansi.simulation.resume``)."""
+    try:
+        path = check_run_directory(args.rundir)
+    except CaseError as exc:
+        return _fail(exc, 2)
+    try:
+        from . import simulation
+    except ImportError as exc:
+        return _fail(f"the solver cannot be loaded: {exc}", 1)
+    resume = getattr(simulation, "resume", None)
+    if resume is None:
+        return _fail(f"{path}: resume: this version of almansi cannot resume runs "
+                     "(almansi.simulation has no resume)", 1)
+    status = _solve(lambda: resume(path, quiet=args.quiet), path)
+    if status == 0:
+        print(f"almansi: run directory {path}")
+    return status
+
+
+def cmd_plot(args) -> int:
+    """``plot RUNDIR``: regenerate ``RUNDIR/plots/`` from the run's files."""
+    try:
+        path = check_run_directory(args.rundir)
+    except CaseError as exc:
+        return _fail(exc, 2)
+    if not (path / TIMESERIES).is_file():
+        return _fail(f"{path}: {TIMESERIES}: missing, nothing to plot", 2)
+    from .plots import plot_run
+    try:
+        written = plot_run(path)
+    except KeyError as exc:
+        return _fail(f"{path}: cannot plot: {TIMESERIES} has no column {exc}", 2)
+    except (ValueError, OSError) as exc:
+        return _fail(f"{path}: cannot plot: {exc}", 2)
+    for f in written:
+        print(f)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """``sweep SWEEP.toml``: run a parameter sweep."""
+    from .sweep import load_sweep, run_sweep
+    if args.workers is not None and args.workers < 1:
+        return _fail(f"--workers: must be >= 1, got {args.workers}", 2)
+    try:
+        sweep = load_sweep(args.path)
+    except CaseError as exc:
+        return _fail(exc, 2)
+    try:
+        rows = run_sweep(sweep, scheduler=args.scheduler, workers=args.workers,
+                         force=args.force, quiet=args.quiet)
+    except KeyboardInterrupt:
+        print(f"almansi: interrupted; partial results in {sweep.directory}", file=sys.stderr)
+        return 130
+    except CaseError as exc:
+        return _fail(exc, 2)
+    skipped = sum(1 for r in rows if r["skipped"])
+    ok = sum(1 for r in rows if r["status"] == "completed") - skipped
+    bad = [r for r in rows if r["status"] != "completed"]
+    print(f"almansi: sweep directory {sweep.directory}: {ok} completed, {skipped} skipped, "
+          f"{len(bad)} not completed")
+    return 3 if bad else 0
+
+
+def _header(file: pathlib.Path) -> str:
+    """The first comment line of a TOML file, without its ``#``."""
+    try:
+        with open(file, encoding="utf-8") as fh:
+            for line in fh:
+                line = line.strip()
+                if line.startswith("#"):
+                    return line.lstrip("#").strip()
+                if line:
+                    break
+    except OSError:
+        pass
+    return "(no header comment)"
+
+
+def shipped_cases() -> list[tuple[str, pathlib.Path]]:
+    """The shipped cases and sweeps: (name, file), cases first within each folder."""
+    out = []
+    if CASES_DIR.is_dir():
+        for d in sorted(p for p in CASES_DIR.iterdir() if p.is_dir()):
+            if (d / CASE_FILE).is_file():
+                out.append((d.name, d / CASE_FILE))
+            if (d / "sweep.toml").is_file():
+                out.append((f"{d.name}/sweep.toml", d / "sweep.toml"))
+    return out
+
+
+def cmd_cases(args) -> int:
+    """``cases``: one line per shipped case or sweep."""
+    items = shipped_cases()
+    if not items:
+        return _fail(f"{CASES_DIR}: no shipped cases here", 2)
+    width = max(len(name) for name, _ in items)
+    for name, file in items:
+        print(f"{name:<{width}}  {_header(file)}")
     return 0

@@ -15,13 +15,13 @@ writes into ``<rundir>/plots/``:
     (log scale) and the kinetic energy against time.
 
 :func:`plot_snapshot` draws the velocity magnitude of one state with pressure contours
-and particle outlines.  Figures are built on :class:`matplotlib.figure.Figure` with the
+and particle outlines; :func:`plot_sweep` draws D and phi against the swept parameter
+from a sweep's ``sweep.csv``.  Figures are built on :class:`matplotlib.figure.Figure` with the
 Agg canvas, so no display and no pyplot state are involved.
 """
 from __future__ import annotations
 
 import pathlib
-import re
 
 import numpy as np
 from matplotlib import colormaps
@@ -29,57 +29,16 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.tri import Triangulation
 
+from .results import SHAPES, read_shapes, shape_files  # noqa: F401 (re-exported)
 from .rundir import read_timeseries
 from .shape import fit_ellipse
 
 PLOTS = "plots"
-SHAPES = "shapes"
 #: the four straight sub-triangles of a P2 triangle (local node indices)
 P2_SUBTRIANGLES = np.array([[0, 3, 5], [3, 1, 4], [5, 4, 2], [3, 4, 5]], dtype=np.int64)
 
 
 # ---------------------------------------------------------------------- reading
-
-def read_shapes(path) -> tuple[float, dict[int, np.ndarray]]:
-    """Read one ``shape_NNNNN.csv``.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-
-    Returns
-    -------
-    t : float
-        The time on the ``# t = ...`` first line (nan if absent).
-    loops : dict of int to numpy.ndarray
-        Particle index -> surface points ``(n_s, 2)`` in file order.
-    """
-    t = float("nan")
-    rows = []
-    with open(path, encoding="utf-8") as fh:
-        for line in fh:
-            line = line.strip()
-            if not line:
-                continue
-            if line.startswith("#"):
-                m = re.match(r"#\s*t\s*=\s*(\S+)", line)
-                if m:
-                    t = float(m.group(1))
-                continue
-            if line.startswith("particle"):
-                continue
-            k, x, y = line.split(",")[:3]
-            rows.append((int(k), float(x), float(y)))
-    a = np.array(rows, dtype=float).reshape(-1, 3)                # (m, 3)
-    loops = {int(k): a[a[:, 0] == k, 1:] for k in np.unique(a[:, 0])}
-    return t, loops
-
-
-def shape_files(rundir) -> list[pathlib.Path]:
-    """The ``shapes/shape_*.csv`` files of a run directory, in output order."""
-    d = pathlib.Path(rundir) / SHAPES
-    return sorted(d.glob("shape_*.csv")) if d.is_dir() else []
-
 
 def particle_count(ts: dict) -> int:
     """Number of particles in a timeseries (columns ``p{k}_D``)."""
@@ -262,3 +221,69 @@ def plot_snapshot(path, stepper, state) -> pathlib.Path:
     ax.set_title(f"t = {state.t:.4g}: |u| (colour), pressure (white contours)")
     fig.tight_layout()
     return _save(fig, path)
+
+
+def _numeric(text: str) -> float | None:
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return v if np.isfinite(v) else None
+
+
+def plot_sweep(csv_path, out) -> pathlib.Path | None:
+    """D and phi of every particle against the swept parameter, from a ``sweep.csv``.
+
+    With one swept parameter there is one line per particle; with several, the first
+    numeric one is the abscissa and each combination of the others is a line.  For a
+    sweep over ``flow.Ca`` the line D = Ca is drawn too.  Only completed points are drawn.
+
+    Parameters
+    ----------
+    csv_path : str or os.PathLike
+        The ``sweep.csv`` of a sweep.
+    out : str or os.PathLike
+        The PNG to write.
+
+    Returns
+    -------
+    pathlib.Path or None
+        ``out``, or None when there is nothing to draw (no numeric parameter, or no
+        completed point).
+    """
+    from .sweep import read_csv
+
+    header, rows = read_csv(csv_path)
+    keys = header[:header.index("status")]
+    rows = [r for r in rows if r["status"] == "completed"]
+    xkey = next((k for k in keys if rows and all(_numeric(r[k]) is not None for r in rows)), None)
+    if xkey is None:
+        return None
+    others = [k for k in keys if k != xkey]
+    n_p = 0
+    while f"p{n_p}_D" in header:
+        n_p += 1
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in others), []).append(r)
+    fig = Figure(figsize=(7, 6))
+    axes = fig.subplots(2, 1, sharex=True)
+    for (col, label), ax in zip((("D", "D = (a - b) / (a + b)"), ("phi", "phi [deg]")), axes):
+        for g, members in groups.items():
+            members = sorted(members, key=lambda r: float(r[xkey]))
+            x = np.array([float(r[xkey]) for r in members])
+            for k in range(n_p):
+                y = np.array([_numeric(r[f"p{k}_{col}"]) for r in members], dtype=float)
+                tag = ", ".join(f"{o} = {v}" for o, v in zip(others, g))
+                name = (f"particle {k}" if n_p > 1 else "") + (f" ({tag})" if tag else "")
+                ax.plot(x, y, marker="o", label=name.strip() or "computed")
+        ax.set_ylabel(label)
+        ax.grid(True, alpha=0.3)
+    if xkey == "flow.Ca":
+        xs = np.array(sorted(float(r[xkey]) for r in rows))
+        axes[0].plot(xs, xs, "k--", lw=1.0, label="D = Ca")
+    axes[1].set_xlabel(xkey)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(loc="best", fontsize="small")
+    fig.tight_layout()
+    return _save(fig, pathlib.Path(out))

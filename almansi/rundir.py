@@ -215,6 +215,36 @@ class RunDirectory:
         return target
 
 
+def check_run_directory(path) -> pathlib.Path:
+    """Check that ``path`` is the run directory of an almansi run.
+
+    A run directory is recognised by its ``case.resolved.toml``, which a run writes
+    before anything else.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    RunDirError
+        If ``path`` does not exist, is not a directory or holds no ``case.resolved.toml``.
+    """
+    p = pathlib.Path(path)
+    if not p.exists():
+        raise RunDirError(f"{p}: no such run directory")
+    if not p.is_dir():
+        raise RunDirError(f"{p}: not a run directory (not a directory)")
+    if not (p / RESOLVED_CASE).is_file():
+        raise RunDirError(f"{p}: not a run directory (no {RESOLVED_CASE})")
+    return p
+
+
 def _json_default(obj):
     """Convert numpy values, paths and sets for ``json.dumps``."""
     if isinstance(obj, (np.ndarray, np.generic)):

@@ -1,26 +1,80 @@
-"""Every shipped case loads, validates and runs a few steps."""
+"""Every shipped case and sweep loads, validates and runs a few steps on a coarse mesh."""
 import pathlib
 
 import numpy as np
 import pytest
 
-from almansi.case import load_case
-from almansi.simulation import Simulation
+import almansi
+from almansi.cli import shipped_cases
+from almansi.rundir import read_timeseries
+from almansi.sweep import load_sweep
 
-CASES = sorted(p.parent for p in (pathlib.Path(__file__).parents[1] / "cases").glob("*/case.toml"))
+ROOT = pathlib.Path(__file__).parents[1] / "cases"
+CASES = sorted(p.parent for p in ROOT.glob("*/case.toml"))
+SWEEPS = sorted(ROOT.glob("*/sweep.toml"))
+#: a coarse mesh, so that each case takes a second or two
+COARSE = ["mesh.surface_nodes=24", "mesh.far_size=2.0", "mesh.grading=0.5"]
 
 
 @pytest.mark.parametrize("path", CASES, ids=[p.name for p in CASES])
-def test_case_runs_a_few_steps(path):
-    case = load_case(path)
-    sim = Simulation(case)
-    sim.advance_to(min(case.time.t_end, 5 * case.time.dt))
-    row = sim.row(0.0)
-    assert sim.state.step >= 1
-    assert np.all(np.isfinite(list(row.values())))
-    for k in range(len(case.particles)):
-        assert abs(row[f"p{k}_area_error"]) < 1e-3
+def test_case_runs_a_few_steps(path, tmp_path):
+    case = almansi.load_case(path)
+    t_end = 3 * case.time.dt
+    summary = almansi.run(path, out=tmp_path / "run",
+                          overrides=COARSE + [f"time.t_end={t_end!r}"])
+    assert summary["status"] == "completed"
+    assert summary["final_time"] == pytest.approx(t_end) and summary["steps"] >= 2
+    ts = read_timeseries(tmp_path / "run")
+    assert all(np.all(np.isfinite(v)) for v in ts.values())
+    assert len(summary["particles"]) == len(case.particles)
+    for p in summary["particles"]:
+        assert abs(p["area_error"]) < 1e-3
+    if case.output.probes:
+        assert (tmp_path / "run" / "probes.csv").is_file()
+    if case.output.plots:
+        assert (tmp_path / "run" / "plots" / "snapshot.png").is_file()
+
+
+@pytest.mark.parametrize("path", SWEEPS, ids=[p.parent.name for p in SWEEPS])
+def test_sweep_file_is_valid(path):
+    sweep = load_sweep(path)
+    assert sweep.base == path.parent / "case.toml" and len(sweep.points) >= 4
+    assert len({p.path for p in sweep.points}) == len(sweep.points)
+
+
+def test_case_headers():
+    """Line 1 says what a case reproduces, line 2 its expected wall time on 2 cores."""
+    for path in CASES + SWEEPS:
+        file = path / "case.toml" if path.is_dir() else path
+        lines = file.read_text().splitlines()
+        assert lines[0].startswith("# ") and len(lines[0]) > 20, file
+        assert lines[1].startswith("# Expected wall time") and "2 cores" in lines[1], file
 
 
 def test_cases_exist():
-    assert {p.name for p in CASES} >= {"quickstart", "couette_startup"}
+    names = {p.name for p in CASES}
+    assert names >= {"quickstart", "couette_startup", "single_re0.5", "single_re0.125",
+                     "single_re0.05", "table1", "recovery", "elastic_waves", "ca_sweep",
+                     "two_particles", "re_sweep"}
+    assert {p.parent.name for p in SWEEPS} == {"ca_sweep", "re_sweep"}
+    assert [n for n, _ in shipped_cases()].count("quickstart") == 1
+
+
+def test_paper_parameters():
+    single = {n: almansi.load_case(ROOT / n) for n in ("single_re0.5", "single_re0.125",
+                                                      "single_re0.05")}
+    assert [c.flow.Re for c in single.values()] == [0.5, 0.125, 0.05]
+    for c in single.values():
+        assert (c.channel.H, c.channel.L, c.mesh.surface_nodes, c.flow.Ca) == (8, 16, 150, 0.2)
+        assert c.particles[0].diameter == 1.0 and c.time.t_end == 40.0
+    assert almansi.load_case(ROOT / "table1").flow.Ca == 0.004
+    rec = almansi.load_case(ROOT / "recovery")
+    assert rec.channel.stop_time < rec.time.t_end
+    assert almansi.load_case(ROOT / "elastic_waves").output.probes
+    two = almansi.load_case(ROOT / "two_particles")
+    assert [p.center for p in two.particles] == [(3.0, 2.5), (5.0, 1.5)]
+    assert (two.channel.H, two.channel.L, two.flow.Re, two.flow.Ca) == (4, 8, 0.1, 0.25)
+    ca = load_sweep(ROOT / "ca_sweep")
+    values = [p.case.flow.Ca for p in ca.points]
+    assert len(values) == 10 and min(values) == 0.02 and max(values) == 0.65
+    assert [p.case.flow.Re for p in load_sweep(ROOT / "re_sweep").points] == [5, 10, 20, 50]

@@ -262,3 +262,166 @@ def test_other_errors_are_not_hidden(tmp_path, monkeypatch):
     case.write_text("")
     with pytest.raises(ZeroDivisionError):
         main([str(case), "--quiet"])
+
+
+# ----------------------------------------------------------------------------- subcommands
+
+def test_run_subcommand_is_the_bare_form(tmp_path, monkeypatch, capsys):
+    calls = fake_simulation(monkeypatch, succeed)
+    case = tmp_path / "case.toml"
+    case.write_text("")
+    assert main(["run", str(case), "--out", str(tmp_path / "a"), "--quiet"]) == 0
+    assert main([str(case), "--out", str(tmp_path / "b"), "--quiet"]) == 0
+    assert main(["--quiet", str(case), "--out", str(tmp_path / "c")]) == 0
+    assert [c[1].path.name for c in calls] == ["a", "b", "c"]
+    assert calls[0][0] == calls[1][0] == calls[2][0]
+
+
+@pytest.mark.parametrize("command", ["run", "resume", "plot", "sweep", "cases"])
+def test_each_command_has_help_with_an_example(command):
+    proc = run_cli([command, "--help"], cwd=None)
+    assert proc.returncode == 0, proc.stderr
+    assert "example" in proc.stdout and f"python -m almansi {command}" in proc.stdout
+
+
+def test_cases_lists_the_shipped_cases():
+    proc = run_cli(["cases"], cwd=None)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    names = [line.split()[0] for line in lines]
+    assert {"quickstart", "couette_startup", "ca_sweep/sweep.toml"} <= set(names)
+    quick = lines[names.index("quickstart")]
+    assert quick.split(None, 1)[1].startswith("Quick start: one elastic particle")
+
+
+def _not_a_run(workdir):
+    d = workdir / "notarun"
+    d.mkdir()
+    (d / "notes.txt").write_text("hello")
+    return d
+
+
+def test_resume_of_a_directory_that_is_not_a_run(workdir):
+    d = _not_a_run(workdir)
+    before = snapshot(workdir)
+    proc = run_cli(["resume", d], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{d}: not a run directory (no case.resolved.toml)")
+    assert snapshot(workdir) == before
+
+
+def test_resume_of_a_missing_directory(workdir):
+    proc = run_cli(["resume", workdir / "gone"], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{workdir / 'gone'}: no such run directory")
+    assert not (workdir / "gone").exists()
+
+
+def test_plot_of_a_directory_that_is_not_a_run(workdir):
+    d = _not_a_run(workdir)
+    before = snapshot(workdir)
+    proc = run_cli(["plot", d], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{d}: not a run directory")
+    assert snapshot(workdir) == before
+
+
+def test_plot_of_a_run_without_timeseries(workdir):
+    d = workdir / "r"
+    d.mkdir()
+    (d / "case.resolved.toml").write_text("")
+    before = snapshot(workdir)
+    proc = run_cli(["plot", d], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{d}: timeseries.csv: missing")
+    assert snapshot(workdir) == before
+
+
+def test_plot_regenerates_the_plots(tmp_path, capsys):
+    d = tmp_path / "run"
+    rd = RunDirectory.create(d)
+    rd.write_resolved(load_case_text(tmp_path, ""))      # no particles: couette.png
+    with rd.timeseries(["time", "kinetic_energy", "couette_error_l2"]) as ts:
+        for k in range(1, 4):
+            ts.append({"time": 0.5 * k, "kinetic_energy": 1.0 - 0.1 * k,
+                       "couette_error_l2": 10.0 ** -k})
+    assert main(["plot", str(d)]) == 0
+    assert capsys.readouterr().out.split() == [str(d / "plots" / "couette.png")]
+    assert (d / "plots" / "couette.png").stat().st_size > 1000
+
+
+def test_plot_of_a_broken_timeseries(tmp_path, capsys):
+    d = tmp_path / "run"
+    rd = RunDirectory.create(d)
+    rd.write_resolved(load_case_text(tmp_path, ""))
+    with rd.timeseries(["t", "x"]) as ts:
+        ts.append({"t": 0.0, "x": 1.0})
+    assert main(["plot", str(d)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"{d}: cannot plot" in err and "'time'" in err
+
+
+def test_sweep_over_an_unknown_key(workdir):
+    (workdir / "case.toml").write_text("")
+    sweep = workdir / "sweep.toml"
+    sweep.write_text('base = "case.toml"\n[parameters]\n"flow.Reynolds" = [1, 2]\n')
+    before = snapshot(workdir)
+    proc = run_cli(["sweep", sweep], cwd=workdir / "cwd")
+    assert_one_line_error(proc, f"{sweep}: flow.Reynolds: unknown key 'flow.Reynolds'; "
+                                "did you mean 'flow.Re'?")
+    assert snapshot(workdir) == before
+
+
+def test_run_subcommand_out_under_a_regular_file(workdir):
+    case = workdir / "case.toml"
+    case.write_text("")
+    (workdir / "somefile").write_text("x")
+    before = snapshot(workdir)
+    proc = run_cli(["run", case, "--out", workdir / "somefile" / "run"], cwd=workdir / "cwd")
+    assert_one_line_error(proc, str(workdir / "somefile" / "run"), "cannot create run directory")
+    assert snapshot(workdir) == before
+
+
+# ----------------------------------------------------------------------------- resume wiring
+
+def _simulation_with_resume():
+    """almansi.simulation, or a skip while it has no ``resume``."""
+    import almansi.simulation as simulation
+    if not hasattr(simulation, "resume"):
+        pytest.skip("almansi.simulation.resume is not there yet")
+    return simulation
+
+
+def _run_dir(tmp_path):
+    d = tmp_path / "r"
+    rd = RunDirectory.create(d)
+    rd.write_resolved(load_case_text(tmp_path, ""))
+    return d
+
+
+def load_case_text(tmp_path, text):
+    f = tmp_path / "c.toml"
+    f.write_text(text)
+    return load_case(f)
+
+
+def test_resume_calls_simulation_resume(tmp_path, monkeypatch, capsys):
+    simulation = _simulation_with_resume()
+    calls = []
+    monkeypatch.setattr(simulation, "resume", lambda path, quiet: calls.append((path, quiet)))
+    d = _run_dir(tmp_path)
+    assert main(["resume", str(d), "--quiet"]) == 0
+    assert calls == [(d, True)]
+    assert str(d) in capsys.readouterr().out
+
+    def fail(path, quiet):
+        raise simulation.SolverFailure("Newton did not converge")
+
+    monkeypatch.setattr(simulation, "resume", fail)
+    assert main(["resume", str(d)]) == 3
+    assert "Newton did not converge" in capsys.readouterr().err
+
+
+def test_resume_without_resume_support_is_a_clear_error(tmp_path, monkeypatch, capsys):
+    import almansi.simulation as simulation
+    monkeypatch.delattr(simulation, "resume", raising=False)
+    d = _run_dir(tmp_path)
+    assert main(["resume", str(d)]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot resume runs" in err
