@@ -82,8 +82,9 @@ class MeshConfig:
     """``[mesh]``: surface resolution and element sizes; ``wall_size`` None lets the mesher
     choose; ``surface_relax`` is the time over which surface nodes slide back to equal
     spacing (0: they only move normally); the mesh is regenerated when its smallest angle
-    falls below ``remesh_min_angle`` (degrees) or its radius ratio below
-    ``remesh_radius_ratio`` (0 and 0: never).  Narrow gaps between particles, or between
+    falls below ``remesh_min_angle`` (degrees), its radius ratio below
+    ``remesh_radius_ratio``, or a triangle's area has grown or shrunk by more than the
+    factor ``remesh_area_change`` since the mesh was made (each 0: not checked).  Narrow gaps between particles, or between
     a particle and a wall, get at least ``gap_elements`` elements across (0: no gap
     refinement); a gap thinner than ``min_gap`` diameters (of the smaller particle)
     stops the run."""
@@ -95,6 +96,7 @@ class MeshConfig:
     surface_relax: float = field(default=0.25, metadata=_rule(ge=0.0))
     remesh_min_angle: float = field(default=15.0, metadata=_rule(ge=0.0))
     remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
+    remesh_area_change: float = field(default=8.0, metadata=_rule(ge=0.0))
     gap_elements: float = field(default=4.0, metadata=_rule(ge=0.0))
     min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
 

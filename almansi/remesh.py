@@ -55,7 +55,8 @@ from .resample import resample_polygon, spacing_needs_resample
 
 
 def needs_remesh(mesh: Mesh, min_angle: float = 15.0,
-                 min_radius_ratio: float = 0.2) -> tuple[bool, str]:
+                 min_radius_ratio: float = 0.2, areas0: np.ndarray | None = None,
+                 max_area_change: float = 0.0) -> tuple[bool, str]:
     """Whether the mesh is too distorted to continue on.
 
     Parameters
@@ -63,6 +64,9 @@ def needs_remesh(mesh: Mesh, min_angle: float = 15.0,
     mesh : the (moved) mesh.
     min_angle : smallest acceptable interior angle, degrees.
     min_radius_ratio : smallest acceptable ``2 r_in / r_circ``.
+    areas0 : ``(n_t,)`` triangle areas when the mesh was made.
+    max_area_change : largest acceptable growth or shrinkage factor of a triangle's area
+        against ``areas0`` (0: not checked).
 
     Returns
     -------
@@ -77,6 +81,11 @@ def needs_remesh(mesh: Mesh, min_angle: float = 15.0,
     r = float(radius_ratios(mesh).min())
     if r < min_radius_ratio:
         return True, f"minimum radius ratio {r:.3g} < {min_radius_ratio:g}"
+    if areas0 is not None and max_area_change > 0:
+        ratio = signed_areas(mesh) / areas0
+        worst = float(max(ratio.max(), 1.0 / ratio.min()))
+        if worst > max_area_change:
+            return True, f"a triangle's area changed {worst:.3g}-fold > {max_area_change:g}"
     return False, ""
 
 

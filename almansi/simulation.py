@@ -47,6 +47,7 @@ from .couette import startup
 from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
 from .flow import FlowProblem, Solid
 from .linsolve import make_solver
+from .mesh import signed_areas
 from .meshgen import case_mesh
 from .newton import NewtonSolver
 from .norms import velocity_errors
@@ -137,6 +138,8 @@ class Simulation:
             mesh.vertices[s])[1][0]) / mesh.L)) for p, s in zip(case.particles, mesh.surfaces)],
             dtype=np.int64)
         self.remesh_log: list[tuple[float, str]] = []
+        #: triangle areas of the current mesh when it was made
+        self._areas_made = signed_areas(self.problem.mesh)
 
     def _stepper(self, problem: FlowProblem | None = None) -> Stepper:
         c = self.case
@@ -161,8 +164,9 @@ class Simulation:
         if not self.stepper.moving:
             return ""
         mesh = self.stepper.mesh_at(self.state)
-        if m.remesh_min_angle > 0 or m.remesh_radius_ratio > 0:
-            bad, why = needs_remesh(mesh, m.remesh_min_angle, m.remesh_radius_ratio)
+        if m.remesh_min_angle > 0 or m.remesh_radius_ratio > 0 or m.remesh_area_change > 0:
+            bad, why = needs_remesh(mesh, m.remesh_min_angle, m.remesh_radius_ratio,
+                                    self._areas_made, m.remesh_area_change)
             if bad:
                 return why
         polys = [mesh.vertices[s] for s in mesh.surfaces]
@@ -213,6 +217,7 @@ class Simulation:
         self.history = deque([], maxlen=3)
         self._err_slots = self._error_slots()
         self._surface = np.concatenate(new_mesh.surfaces)
+        self._areas_made = signed_areas(new_mesh)
         self.wraps = self.wraps + plan.shifts
         self.remeshes += 1
         reason = reason + (f"; {plan.reason}" if plan.reason else "")

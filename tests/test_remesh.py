@@ -345,3 +345,16 @@ def test_needs_remesh_flags_bad_triangles(loc_mesh):
     inverted[a] = v[a] + 1.3 * (target - v[a])
     flag, reason = needs_remesh(m.with_vertices(inverted))
     assert flag and "inverted" in reason
+
+
+def test_needs_remesh_flags_a_large_area_change(loc_mesh):
+    """A uniform squeeze keeps every angle-based measure of a graded mesh acceptable
+    but shrinks every triangle by the same factor."""
+    from almansi.mesh import signed_areas
+    m = loc_mesh
+    a0 = signed_areas(m)
+    squeezed = m.with_vertices(m.vertices * [0.5, 0.5])
+    flag, reason = needs_remesh(squeezed, 0.0, 0.0, a0, 3.0)
+    assert flag and "4-fold" in reason
+    assert not needs_remesh(squeezed, 0.0, 0.0, a0, 5.0)[0]
+    assert not needs_remesh(squeezed, 0.0, 0.0, a0, 0.0)[0]

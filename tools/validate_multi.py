@@ -63,7 +63,7 @@ def _save(name: str, data: dict) -> None:
 def part_two(a):
     d = {"flow": {"Re": 0.1, "Ca": 0.25}, "channel": {"H": 4.0, "L": 8.0},
          "particles": [{"center": [3.0, 2.5]}, {"center": [5.0, 1.5]}],
-         "mesh": mesh_keys(a.nodes), "time": {"t_end": a.t_end, "dt": 0.01},
+         "mesh": mesh_keys(a.nodes), "time": {"t_end": a.t_end, "dt": 0.01, "tol": a.tol},
          "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False,
                     "checkpoint_interval": 0.0}}
     out = pathlib.Path(a.workdir) / "two"
@@ -72,7 +72,7 @@ def part_two(a):
     L = 8.0
     dx = abs(p[0]["x"] - p[1]["x"]) % L
     dx = min(dx, L - dx)
-    _save("two", dict(nodes=a.nodes, status=summary["status"], message=summary["message"],
+    _save("two", dict(nodes=a.nodes, tol=a.tol, status=summary["status"], message=summary["message"],
                       final_time=summary["final_time"], wall_seconds=wall,
                       steps=summary["steps"], remeshes=summary["remeshes"],
                       rejected=summary["rejected_steps"],
@@ -307,6 +307,7 @@ def main(argv=None):
     ap.add_argument("part", choices=("two", "single", "re", "six", "bench", "report"))
     ap.add_argument("--nodes", type=int, default=150, help="surface nodes per particle")
     ap.add_argument("--t-end", type=float, default=60.0, help="end time of the two-particle run")
+    ap.add_argument("--tol", type=float, default=1e-3, help="time.tol of the two-particle run")
     ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
     ap.add_argument("--workdir", default=None, help="where the runs go (default: a temp dir)")
     a = ap.parse_args(argv)
