@@ -60,12 +60,17 @@ class FlowConfig:
 @dataclass(frozen=True)
 class ChannelConfig:
     """``[channel]``: height H, period L and wall shear rate; the walls stop
-    impulsively at ``stop_time`` (None: they never stop)."""
+    impulsively at ``stop_time`` (None: they never stop).  ``initial_flow`` is "rest"
+    (the walls start impulsively at t = 0) or "shear" (the fluid, and the unstressed
+    particles, start in the fully developed linear shear flow, which at large Re saves
+    the channel's viscous start-up time, about Re H^2 / pi^2)."""
 
     H: float = field(default=8.0, metadata=_rule(gt=0.0))
     L: float = field(default=16.0, metadata=_rule(gt=0.0))
     wall_speed: float = 1.0
     stop_time: float | None = field(default=None, metadata=_rule(gt=0.0))
+    initial_flow: str = field(default="rest",
+                              metadata=_rule(choices=("initial flow", ("rest", "shear"))))
 
 
 @dataclass(frozen=True)

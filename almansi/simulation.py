@@ -121,6 +121,8 @@ class Simulation:
         self.stepper = self._stepper()
         self.remeshes = 0
         self.state = self.stepper.initial_state()
+        if case.channel.initial_flow == "shear":
+            self.state = self._sheared(self.state)
         mesh = self.problem.mesh
         self.areas0 = [polygon_area_centroid(mesh.vertices[s])[0] for s in mesh.surfaces]
         self.dt = case.time.dt
@@ -140,6 +142,16 @@ class Simulation:
         self.remesh_log: list[tuple[float, str]] = []
         #: triangle areas of the current mesh when it was made
         self._areas_made = signed_areas(self.problem.mesh)
+
+    def _sheared(self, state: State) -> State:
+        """``state`` with the linear shear flow u = wall_speed (y - H/2) everywhere."""
+        U = state.U.copy()
+        mesh = self.problem.mesh
+        ux = self.case.channel.wall_speed * (mesh.nodes[:, 1] - 0.5 * mesh.H)
+        U[self.stepper._vel_slots[0]] = ux
+        U[self.stepper._vel_slots[1]] = 0.0
+        self.problem.impose(U, 0.0)
+        return State(t=state.t, step=state.step, U=U, X=state.X)
 
     def _stepper(self, problem: FlowProblem | None = None) -> Stepper:
         c = self.case
@@ -395,8 +407,11 @@ class Simulation:
                    wall_seconds=_time.perf_counter() - wall0)
         if not case.particles:
             c = case.channel
-            exact = lambda x, y: np.stack([startup(y, st.t, c.H, case.flow.Re, c.wall_speed),
-                                           np.zeros_like(y)], axis=-1)
+            if c.initial_flow == "shear":        # already developed: stays linear
+                profile = lambda y: c.wall_speed * (y - 0.5 * c.H)
+            else:
+                profile = lambda y: startup(y, st.t, c.H, case.flow.Re, c.wall_speed)
+            exact = lambda x, y: np.stack([profile(y), np.zeros_like(y)], axis=-1)
             row["couette_error_l2"] = velocity_errors(mesh, vel, exact, zero_g)[0]
         for k, d in enumerate(particle_diagnostics(mesh, vel, self.areas0, self.wraps)):
             row.update({f"p{k}_{key}": v for key, v in d.items()})

@@ -52,3 +52,32 @@ def test_startup_series_matches_its_pde():
     uyy = (startup(y + dy, t, H, Re) - 2 * startup(y, t, H, Re) + startup(y - dy, t, H, Re)) / dy ** 2
     assert np.allclose(ut, uyy / Re, atol=2e-4)
     assert np.abs(startup(y, 1e-7, H, Re)).max() < 2e-2
+
+
+def test_initial_shear_flow_is_steady_and_unstresses_a_particle():
+    """With channel.initial_flow = "shear" the developed Couette flow is already the
+    solution (error at round-off), and a particle starting in it deforms at once
+    instead of waiting for the flow to reach it."""
+    from almansi.case import case_from_dict
+    from almansi.simulation import Simulation
+    case = case_from_dict({"flow": {"Re": 50.0}, "channel": {"H": 2.0, "L": 2.0,
+                           "initial_flow": "shear"}, "mesh": {"far_size": 0.5},
+                           "time": {"t_end": 1.0, "dt": 0.1}})
+    sim = Simulation(case)
+    sim.advance_to(1.0)
+    assert sim.row(0.0)["couette_error_l2"] < 1e-10
+    particle = {"flow": {"Re": 5.0, "Ca": 0.2}, "channel": {"H": 4.0, "L": 4.0},
+                "particles": [{"center": [2.0, 2.0]}], "mesh": {"surface_nodes": 32,
+                "far_size": 0.6}, "time": {"t_end": 0.2, "dt": 0.01}}
+    D = {}
+    for start in ("rest", "shear"):
+        particle["channel"]["initial_flow"] = start
+        sim = Simulation(case_from_dict(particle))
+        if start == "shear":
+            y = sim.problem.mesh.nodes[:, 1]
+            u = sim.stepper.nodal_velocity(sim.state.U)
+            assert np.max(np.abs(u[:, 0] - (y - 2.0))) < 1e-14 and not u[:, 1].any()
+        sim.advance_to(0.2)
+        D[start] = sim.row(0.0)["p0_D"]
+    # at Re = 5 the flow from rest reaches the particle only after ~ Re (H/2)^2 / pi^2
+    assert D["shear"] > 2 * D["rest"]

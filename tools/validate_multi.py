@@ -11,6 +11,9 @@ Each part runs on its own and stores its figures in ``docs/data/multi_<part>.jso
     python tools/validate_multi.py six     [--nodes 150]   # 6 particles, 50 shear times
     python tools/validate_multi.py bench   [--nodes 150]   # remesh + projection vs a step
     python tools/validate_multi.py report                  # write the docs
+
+``--workdir DIR`` keeps the run directories; ``--resume`` continues a stopped run there
+from its checkpoint (wall times are then those of all legs together).
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from almansi.case import case_from_dict  # noqa: E402
 from almansi.rundir import RunDirectory  # noqa: E402
-from almansi.simulation import Simulation, SolverFailure, run  # noqa: E402
+from almansi.simulation import Simulation, SolverFailure, resume, run  # noqa: E402
 
 
 def mesh_keys(nodes: int) -> dict:
@@ -40,15 +43,22 @@ def mesh_keys(nodes: int) -> dict:
     return {"surface_nodes": nodes, "far_size": min(0.5, 0.25 * s), "grading": 0.2}
 
 
+RESUME = False
+
+
 def _run(d: dict, out: pathlib.Path):
+    """Run a case into ``out`` (or, with ``--resume``, continue its checkpoint there)."""
     case = case_from_dict(d, source="validate_multi")
     t0 = time.perf_counter()
     try:
-        summary = run(case, RunDirectory.create(out, force=True), quiet=True)
+        if RESUME and (out / "checkpoint.npz").exists():
+            summary = resume(out, quiet=True)
+        else:
+            summary = run(case, RunDirectory.create(out, force=True), quiet=True)
     except SolverFailure as exc:
         summary = json.loads((out / "summary.json").read_text())
         summary["message"] = str(exc)
-    wall = time.perf_counter() - t0
+    wall = summary.get("wall_seconds", time.perf_counter() - t0)   # all legs of a resumed run
     ts = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     return summary, ts, wall
 
@@ -310,7 +320,11 @@ def main(argv=None):
     ap.add_argument("--tol", type=float, default=1e-3, help="time.tol of the two-particle run")
     ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
     ap.add_argument("--workdir", default=None, help="where the runs go (default: a temp dir)")
+    ap.add_argument("--resume", action="store_true",
+                    help="continue runs from the checkpoints in --workdir")
     a = ap.parse_args(argv)
+    global RESUME
+    RESUME = a.resume
     if a.workdir is None:
         a.workdir = tempfile.mkdtemp(prefix="almansi_multi_")
     {"two": part_two, "single": part_single, "re": part_re, "six": part_six,
