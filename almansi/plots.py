@@ -127,7 +127,9 @@ def _shapes(files: list[pathlib.Path], out: pathlib.Path) -> pathlib.Path:
 
 
 def _trajectories(ts: dict, n_p: int, out: pathlib.Path) -> pathlib.Path:
-    return _two_panels(ts, n_p, ("x", "x"), ("y", "y"), out)
+    """x(t) unwrapped (continuous across the periodic ends) where the run has it, y(t)."""
+    xcol = ("x_unwrapped", "x (unwrapped)") if "p0_x_unwrapped" in ts else ("x", "x")
+    return _two_panels(ts, n_p, xcol, ("y", "y"), out)
 
 
 def _couette(ts: dict, out: pathlib.Path) -> pathlib.Path:

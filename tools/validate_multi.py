@@ -110,7 +110,8 @@ def part_re(a):
     rows = []
     shapes = {}
     for Re in (5.0, 10.0, 20.0, 50.0):
-        d = {"flow": {"Re": Re, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+        d = {"flow": {"Re": Re, "Ca": 0.2},
+             "channel": {"H": 8.0, "L": 16.0, "initial_flow": "shear"},
              "particles": [{"center": [8.0, 4.0]}], "mesh": mesh_keys(a.nodes),
              "time": {"t_end": a.t_end_re, "dt": 0.01},
              "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
@@ -273,7 +274,8 @@ def report(_a):
                       f"{abs(two['D1'] / single['D'] - 1):.2%}."]
         lines += [""]
     if re_:
-        lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes), "
+        lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes, "
+                  "starting in the developed shear flow), "
                   "`python tools/validate_multi.py re`:", "",
                   "| Re | status | t | D | phi (deg) | D range, last 5 | max area error | steps "
                   "| wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
