@@ -9,29 +9,10 @@ import pytest
 
 import almansi
 from almansi.case import Case, CaseError
+from tiny import tiny_case
 
-CASE = """
-[flow]
-Re = 0.125
-Ca = 0.2
-[channel]
-H = 4.0
-L = 8.0
-[[particles]]
-center = [4.0, 2.0]
-[mesh]
-surface_nodes = 24
-far_size = 1.0
-grading = 0.5
-[time]
-t_end = 0.04
-dt = 0.01
-[output]
-interval = 0.02
-fields_interval = 0.0
-plots = false
-probes = [[4.0, 2.0]]
-"""
+CASE = tiny_case(0.04, output="interval = 0.02\nfields_interval = 0.0\nplots = false\n"
+                  "probes = [[4.0, 2.0]]")
 
 
 def test_import_is_light():

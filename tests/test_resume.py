@@ -23,33 +23,13 @@ from almansi.case import CaseError, load_case
 from almansi.checkpoint import load, restore
 from almansi.rundir import RunDirectory, read_timeseries, truncate_timeseries
 from almansi.simulation import resume, run
+from tiny import tiny_case
 
 # about 1200 steps (dt_max = 0.005) on a coarse mesh that is remeshed once near t = 0.6
-CASE = """
-[flow]
-Re = 0.125
-Ca = 0.2
-[channel]
-H = 4.0
-L = 8.0
-[[particles]]
-center = [4.0, 2.0]
-[mesh]
-surface_nodes = 24
-far_size = 1.0
-grading = 0.5
-remesh_min_angle = 24.0
-[time]
-t_end = 6.0
-dt = 0.005
-dt_max = 0.005
-[output]
-interval = 0.25
-fields_interval = 1.0
-probes = [[4.0, 2.0], [1.0, 1.0]]
-checkpoint_interval = 0.0
-plots = false
-"""
+CASE = tiny_case(6.0, dt=0.005, mesh="remesh_min_angle = 24.0", time="dt_max = 0.005",
+                 output="interval = 0.25\nfields_interval = 1.0\n"
+                        "probes = [[4.0, 2.0], [1.0, 1.0]]\ncheckpoint_interval = 0.0\n"
+                        "plots = false")
 
 ROWS = 24          # output times
 

@@ -6,29 +6,10 @@ import sys
 import numpy as np
 
 from almansi.rundir import read_timeseries
+from tiny import tiny_case
 
-CASE = """
-[flow]
-Re = 0.125
-Ca = 0.2
-[channel]
-H = 4.0
-L = 8.0
-[[particles]]
-center = [4.0, 2.0]
-[mesh]
-surface_nodes = 24
-far_size = 1.0
-grading = 0.5
-[time]
-t_end = 0.5
-dt = 0.01
-{extra}
-[output]
-interval = 0.1
-fields_interval = 0.25
-probes = [[4.0, 2.0], [1.0, 1.0]]
-"""
+CASE = tiny_case(0.5, time="{extra}", output="interval = 0.1\nfields_interval = 0.25\n"
+                 "probes = [[4.0, 2.0], [1.0, 1.0]]")
 
 
 def _run(tmp_path, extra=""):

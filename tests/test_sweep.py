@@ -17,30 +17,11 @@ import pytest
 
 from almansi.case import CaseError
 from almansi.sweep import load_sweep, point_name, run_sweep
+from tiny import tiny_case
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-TINY = """
-[flow]
-Re = 0.125
-Ca = 0.2
-[channel]
-H = 4.0
-L = 8.0
-[[particles]]
-center = [4.0, 2.0]
-[mesh]
-surface_nodes = 24
-far_size = 1.0
-grading = 0.5
-[time]
-t_end = 0.03
-dt = 0.01
-[output]
-interval = 0.01
-fields_interval = 0.0
-plots = false
-"""
+TINY = tiny_case(0.03, output="interval = 0.01\nfields_interval = 0.0\nplots = false")
 
 
 def env():
