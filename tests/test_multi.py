@@ -154,3 +154,33 @@ def test_particles_closer_than_min_gap_stop_the_run_with_state_saved(tmp_path):
     assert summary["status"] == "failed" and "mesh.min_gap" in summary["message"]
     assert (tmp_path / "run" / "last_good_state.npz").exists()
     assert 0.0 < summary["final_time"] < 10.0
+
+
+@pytest.mark.xfail(reason="the solid stress grows without bound at a few nodes near the tip "
+                          "of one particle (t ~ 4.2), the instability that also stops Ca = 0.5 "
+                          "(docs/validation.md)", strict=False)
+def test_four_particles_through_encounters_and_crossings():
+    """Reduced-resolution robustness: four particles in a short channel at Re = 0, with
+    encounters, wall approaches and periodic crossings, run without failure; every
+    area error stays below 0.5% and the particles never come closer than mesh.min_gap."""
+    centers = [[1.0, 1.0], [3.0, 2.6], [5.2, 1.4], [6.8, 3.0]]
+    case = case_from_dict({
+        "flow": {"Re": 0.0, "Ca": 0.2}, "channel": {"H": 4.0, "L": 8.0},
+        "particles": [{"center": c, "diameter": 0.8 if k % 2 else 1.0}
+                      for k, c in enumerate(centers)],
+        "mesh": {"surface_nodes": 24, "far_size": 0.6},
+        "time": {"t_end": 8.0, "dt": 0.05},
+        "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}})
+    sim = Simulation(case)
+    t, rows = 0.0, []
+    while t < 8.0 - 1e-9:
+        t += 0.5
+        sim.advance_to(t)
+        rows.append(sim.row(0.0))
+    assert sim.remeshes >= 2
+    crossed = [int(np.floor(rows[-1][f"p{k}_x_unwrapped"] / 8.0)
+                   - np.floor(centers[k][0] / 8.0)) for k in range(4)]
+    assert any(c != 0 for c in crossed)
+    for k in range(4):
+        assert max(abs(r[f"p{k}_area_error"]) for r in rows) < 5e-3
+        assert all(np.isfinite(r[f"p{k}_D"]) for r in rows)
