@@ -43,6 +43,18 @@ class Law:
         raise NotImplementedError(self.name)
 
 
+def admissible(lower: float, upper: float, tau: np.ndarray, ca: np.ndarray) -> np.ndarray:
+    """Whether each stress ``tau (n, 3)`` (xx, xy, yy) is one the law can reach: the
+    tensor it stands for, B^-1 = I - Ca tau (almansi) or B = I + Ca tau (neo_hookean),
+    positive definite.  ``ca (n,)`` the capillary number at each node.  Returns ``(n,)``
+    bool."""
+    s = upper - lower                       # -1: B^-1 = I - Ca tau; +1: B = I + Ca tau
+    mxx = 1.0 + s * ca * tau[:, 0]
+    mxy = s * ca * tau[:, 1]
+    myy = 1.0 + s * ca * tau[:, 2]
+    return (mxx + myy > 0) & (mxx * myy - mxy * mxy > 0)
+
+
 LAWS.register("almansi", Law("almansi", 1.0, 0.0))
 LAWS.register("neo_hookean", Law("neo_hookean", 0.0, 1.0))
 

@@ -42,7 +42,7 @@ from .atomic import atomic_write_bytes
 from .case import Case, CaseError, load_case
 from .checkpoint import CheckpointError, load as load_checkpoint, pack, restore, \
     save as save_checkpoint, snapshot, unpack
-from .constitutive import law
+from .constitutive import admissible, law
 from .couette import startup
 from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
 from .flow import FlowProblem, Solid
@@ -250,6 +250,30 @@ class Simulation:
         return State(t=st.t, step=st.step, U=proj.unknowns(st.U), X=proj.new.vertices.copy(),
                      U_prev=prev[0], X_prev=prev[1], dt_prev=st.dt_prev)
 
+    # ------------------------------------------------------------------ admissibility
+    def stress_check(self, state: State) -> str:
+        """'' when the solid stress of ``state`` is admissible everywhere (the tensor
+        B or B^-1 it stands for is positive definite, :func:`~almansi.constitutive.admissible`),
+        else where it is not: such a state cannot come from any deformation."""
+        prob = self.problem
+        if prob.solid is None:
+            return ""
+        tau = prob.stress.stress(state.U)                                # (n_tau, 3)
+        mesh = prob.mesh
+        node_reg = np.zeros(mesh.nodes.shape[0], dtype=np.int64)
+        node_reg[mesh.cells[prob.stress.tris]] = mesh.region[prob.stress.tris][:, None]
+        reg = node_reg[prob.stress.node]
+        ca = np.asarray(prob.solid.ca)[reg - 1]
+        lw = law(self.case.flow.law)
+        ok = admissible(lw.lower, lw.upper, tau, ca)
+        if ok.all():
+            return ""
+        i = int(np.flatnonzero(~ok)[np.argmax(np.abs(tau[~ok]).max(axis=1))])
+        x = mesh.with_vertices(state.X).nodes[prob.stress.node[i]]
+        return (f"the solid stress of particle {reg[i] - 1} is not admissible at "
+                f"{np.count_nonzero(~ok)} node(s) at t = {state.t:.6g} (largest |tau| "
+                f"{np.abs(tau[i]).max():.3g} at ({x[0]:.4g}, {x[1]:.4g}))")
+
     # ------------------------------------------------------------------ gaps
     def gap_check(self, state: State) -> tuple[str, str]:
         """('overlap' | 'too_thin' | '', message) for the particle surfaces of a state."""
@@ -358,6 +382,10 @@ class Simulation:
         if err is not None and err > 1.0:
             self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / 3)),
                          f"local error estimate {err:.2f} x tol")
+            return
+        why = self.stress_check(new)
+        if why:
+            self._reject(dt, 0.5 * dt, why)
             return
         kind, why = self.gap_check(new)
         if kind == "overlap":

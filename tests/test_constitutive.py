@@ -82,3 +82,19 @@ def test_laws_are_distinct():
     a = np.array(law("almansi").simple_shear(1.0, 1.0))
     b = np.array(law("neo_hookean").simple_shear(1.0, 1.0))
     assert np.abs(a - b).max() > 0.5
+
+
+def test_admissible_stress_is_that_of_a_positive_definite_tensor():
+    """almansi: Ca tau = I - B^-1 (B^-1 > 0); neo_hookean: Ca tau = B - I (B > 0)."""
+    from almansi.constitutive import admissible
+    ca = np.full(4, 0.5)
+    # simple shear by gamma = 2: both laws' exact stresses are admissible
+    for lw in (law("almansi"), law("neo_hookean")):
+        t = np.array(lw.simple_shear(2.0, 0.5))
+        assert admissible(lw.lower, lw.upper, t[None, :], ca[:1]).all()
+    tau = np.array([[1.9, 0.0, 0.0],      # almansi: 1 - 0.95 > 0, fine; neo: fine
+                    [2.1, 0.0, 0.0],      # almansi: B^-1_xx = -0.05 < 0
+                    [-2.1, 0.0, 0.0],     # neo: B_xx = -0.05 < 0
+                    [0.0, 3.0, 0.0]])     # both: det = 1 - 1.5^2 < 0
+    assert admissible(1.0, 0.0, tau, ca).tolist() == [True, False, True, False]
+    assert admissible(0.0, 1.0, tau, ca).tolist() == [True, True, False, False]
