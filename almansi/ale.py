@@ -9,13 +9,30 @@ with v_m = 0 on the walls and on the periodic sides, and on every particle surfa
     v_m = V + ((v - V) . n) n,     V = (1/|Omega_k|) int_{Omega_k} v dA,
 
 so the mesh follows the surface normally and translates with the particle but does not
-rotate with the tank-treading material.  A tangential velocity with zero mean relaxes
-the surface nodes towards the spacing that equidistributes ``int ds / h(s)``
-(``relax_time``; 0 turns it off), h the target spacing: the base spacing, refined in
-narrow gaps to (gap / gap_elements) (:func:`~almansi.gaps.surface_targets`).  Away from
-gaps this is equal arc-length spacing, so the tips of an elongated particle keep their
-resolution; near a closing gap the nodes gather into it.  Edges stay straight: a midpoint moves with the
-mean of its two vertices.  Positions follow the time scheme of the flow,
+rotate with the tank-treading material.
+
+The material slides along the surface past the nodes (tank-treading), so the discrete
+normal n decides how a shape feature of the polygon travels: a node moves by
+(v . n) n, and v . n holds the term (v . t)(slope of the surface) that carries a bump
+along with the material.  With the normal perpendicular to the chord between the two
+neighbours (``centered``) the slope is a central difference, blind to the odd-even
+(zigzag) mode of the node positions: that mode neither travels nor decays, and at the
+tips of an elongated particle, where the surface material is strongly compressed
+(tangential stretch ~0.6 at Ca = 0.5), it grows into a local blow-up of the stress.
+``upwind`` takes the tangent of the cubic through the node, its two neighbours and the
+next node upstream (relative to the material): on a smooth surface it is as accurate
+(third order, against second for the chord), and it carries the zigzag along with the
+material and damps it, as the material surface itself would.  Either way the polygon's
+area rate is matched to the material flux through its edges by a uniform correction
+along the chord normals.
+
+A tangential velocity with zero mean relaxes the surface nodes towards the spacing that
+equidistributes ``int ds / h(s)`` (``relax_time``; 0 turns it off), h the target
+spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
+(:func:`~almansi.gaps.surface_targets`).  Away from gaps this is equal arc-length
+spacing, so the tips of an elongated particle keep their resolution; near a closing gap
+the nodes gather into it.  Edges stay straight: a midpoint moves with the mean of its two
+vertices.  Positions follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
 
@@ -29,6 +46,7 @@ import scipy.sparse.linalg as spla
 
 from .gaps import surface_targets
 from .mesh import Mesh, signed_areas
+from .registry import SURFACE_NORMALS
 
 
 def vertex_normals(points: np.ndarray) -> np.ndarray:
@@ -37,6 +55,36 @@ def vertex_normals(points: np.ndarray) -> np.ndarray:
     chord = np.roll(points, -1, axis=0) - np.roll(points, 1, axis=0)
     n = np.stack([chord[:, 1], -chord[:, 0]], axis=1)
     return n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+def upwind_normals(points: np.ndarray, ct: np.ndarray) -> np.ndarray:
+    """Outward unit normals ``(n, 2)`` at the vertices of a counter-clockwise polygon from
+    the tangent of the cubic through four consecutive vertices, one more on the upstream
+    side: vertices i-2..i+1 where the tangential velocity ``ct (n,)`` of the material
+    relative to the vertex runs towards increasing index (ct >= 0), i-1..i+2 otherwise.
+    The parameter is the cumulative chord length."""
+    n = points.shape[0]
+    seg = np.linalg.norm(np.roll(points, -1, 0) - points, axis=1)        # (n,) i -> i+1
+    i = np.arange(n)
+    shift = np.where(ct >= 0, -2, -1)                                      # first stencil index
+    idx = (i[:, None] + shift[:, None] + np.arange(4)[None, :]) % n        # (n, 4)
+    # arc-length coordinates of the stencil relative to vertex i
+    steps = seg[(i[:, None] + shift[:, None] + np.arange(3)[None, :]) % n]   # (n, 3)
+    sj = np.concatenate([np.zeros((n, 1)), np.cumsum(steps, 1)], 1)        # (n, 4)
+    si = np.take_along_axis(sj, (-shift)[:, None], 1)                      # (n, 1)
+    sj = sj - si
+    # derivative at 0 of the Lagrange basis on the nodes sj (one node is 0)
+    d = np.zeros((n, 4))
+    for a in range(4):
+        others = [b for b in range(4) if b != a]
+        den = np.prod([sj[:, a] - sj[:, b] for b in others], axis=0)
+        num = np.zeros(n)
+        for b in others:
+            num += np.prod([-sj[:, c] for c in others if c != b], axis=0)
+        d[:, a] = num / den
+    T = np.einsum("na,nad->nd", d, points[idx])
+    nrm = np.stack([T[:, 1], -T[:, 0]], axis=1)
+    return nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
 
 
 def particle_mean_velocity(mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
@@ -67,10 +115,14 @@ def surface_flux(mesh: Mesh, k: int, vel_nodes: np.ndarray) -> float:
 class MeshMotion:
     """Mesh-velocity solver on one mesh topology (factor once per geometry update)."""
 
-    def __init__(self, mesh: Mesh, relax_time: float = 0.25, base_spacing=None,
-                 gap_elements: float = 0.0):
+    def __init__(self, mesh: Mesh, relax_time: float = 0.25, normals: str = "upwind",
+                 base_spacing=None, gap_elements: float = 0.0):
+        if normals not in SURFACE_NORMALS:
+            raise ValueError(f"unknown surface normal '{normals}' "
+                             f"(valid: {', '.join(SURFACE_NORMALS)})")
         self.topology = mesh
         self.relax_time = relax_time
+        self.normals = normals
         self.base_spacing = base_spacing
         self.gap_elements = gap_elements
         n_v = mesh.vertices.shape[0]
@@ -114,8 +166,10 @@ class MeshMotion:
     def surface_velocity(self, mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
         """Mesh velocity at the surface vertices (concatenated loops), ``(n_surf, 2)``.
 
+        Each vertex moves with V + ((v - V) . n) n, n from ``normals`` (upwind: the
+        side is set by the material velocity relative to the node's tangential motion).
         The polygon's area changes at dA/dt = sum_i |c_i|/2 (v_m,i . n_i) (c_i the chord
-        between the neighbours of vertex i), while the material flux through its
+        between the neighbours of vertex i, n_i its normal), while the material flux through its
         straight edges is, exactly for P2 velocity, sum_e l_e n_e . (v_a + 4 v_ab + v_b)/6
         (zero when the solid is incompressible).  A uniform normal correction makes the
         two agree, so the surface conserves the particle's area as the solid does.
@@ -127,13 +181,21 @@ class MeshMotion:
             P = mesh.vertices[s]
             n = vertex_normals(P)
             half_chord = 0.5 * np.linalg.norm(np.roll(P, -1, 0) - np.roll(P, 1, 0), axis=1)
-            un = np.sum((vel_nodes[s] - V[k]) * n, 1)
+            h = None if targets is None else targets[k]
+            slide = self._spacing_velocity(P, n, h) if self.relax_time > 0 else np.zeros_like(P)
+            if self.normals == "upwind":
+                tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
+                ct = np.sum((vel_nodes[s] - V[k] - slide) * tangent, 1)
+                nm = upwind_normals(P, ct)
+            else:
+                nm = n
+            un = np.sum((vel_nodes[s] - V[k]) * nm, 1)
+            w = V[k] + un[:, None] * nm + slide
+            # area rate of the polygon: sum of half chord times the velocity along the
+            # chord normal; a uniform normal correction matches it to the material flux
             flux = surface_flux(mesh, k, vel_nodes)
-            un += (flux - np.sum(half_chord * un)) / np.sum(half_chord)
-            w = V[k] + un[:, None] * n
-            if self.relax_time > 0:
-                h = None if targets is None else targets[k]
-                w += self._spacing_velocity(P, n, h)
+            rate = np.sum(half_chord * np.sum((w - V[k]) * n, 1))
+            w += ((flux - rate) / np.sum(half_chord)) * n
             out.append(w)
         return np.vstack(out) if out else np.zeros((0, 2))
 

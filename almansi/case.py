@@ -29,7 +29,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .registry import CONSTITUTIVE_LAWS, GEOMETRY_MODES, LINEAR_SOLVERS, TIME_SCHEMES, UnknownName
+from .registry import (CONSTITUTIVE_LAWS, GEOMETRY_MODES, LINEAR_SOLVERS, STRESS_TRACES,
+                       SURFACE_NORMALS, TIME_SCHEMES, UnknownName)
 
 #: File name looked for when a case path is a directory.
 CASE_FILE = "case.toml"
@@ -86,19 +87,24 @@ class ParticleConfig:
 class MeshConfig:
     """``[mesh]``: surface resolution and element sizes; ``wall_size`` None lets the mesher
     choose; ``surface_relax`` is the time over which surface nodes slide back to equal
-    spacing (0: they only move normally); the mesh is regenerated when its smallest angle
+    spacing (0: they only move normally); ``surface_normals`` is the normal along which a
+    surface node follows the material (``upwind``: from the cubic through the node, its
+    neighbours and one more upstream; ``centered``: perpendicular to the chord between
+    its neighbours, see almansi/ale.py); the mesh is regenerated when its smallest angle
     falls below ``remesh_min_angle`` (degrees), its radius ratio below
     ``remesh_radius_ratio``, or a triangle's area has grown or shrunk by more than the
-    factor ``remesh_area_change`` since the mesh was made (each 0: not checked).  Narrow gaps between particles, or between
-    a particle and a wall, get at least ``gap_elements`` elements across (0: no gap
-    refinement); a gap thinner than ``min_gap`` diameters (of the smaller particle)
-    stops the run."""
+    factor ``remesh_area_change`` since the mesh was made (each 0: not checked).  Narrow
+    gaps between particles, or between a particle and a wall, get at least
+    ``gap_elements`` elements across (0: no gap refinement); a gap thinner than
+    ``min_gap`` diameters (of the smaller particle) stops the run."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
     grading: float = field(default=0.25, metadata=_rule(gt=0.0))
     wall_size: float | None = field(default=None, metadata=_rule(gt=0.0))
     surface_relax: float = field(default=0.25, metadata=_rule(ge=0.0))
+    surface_normals: str = field(default="upwind",
+                                 metadata=_rule(choices=("surface normal", SURFACE_NORMALS)))
     remesh_min_angle: float = field(default=15.0, metadata=_rule(ge=0.0))
     remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
     remesh_area_change: float = field(default=8.0, metadata=_rule(ge=0.0))
@@ -140,13 +146,22 @@ class OutputConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """``[solver]``: linear solver and Newton iteration controls."""
+    """``[solver]``: linear solver, Newton iteration controls and the discretization of
+    the solid stress: ``stress_jump_penalty`` is the coefficient of the gradient-jump
+    penalty (CIP) of the stress transport (almansi/kernels/stress_jumps.py), ``supg`` that
+    of SUPG, ``surface_term`` adds the skew surface term of almansi/kernels/surface.py,
+    ``stress_trace`` = ``constrained`` replaces the transport of tau_xx + tau_yy by
+    det B = 1 (almansi/kernels/solid.py)."""
 
     linear: str = field(default="superlu",
                         metadata=_rule(choices=("linear solver", LINEAR_SOLVERS)))
     newton_tol: float = field(default=1e-6, metadata=_rule(gt=0.0))
     newton_max_iter: int = field(default=12, metadata=_rule(ge=1))
     supg: float = field(default=0.0, metadata=_rule(ge=0.0))
+    stress_jump_penalty: float = field(default=0.1, metadata=_rule(ge=0.0))
+    surface_term: bool = False
+    stress_trace: str = field(default="transported",
+                              metadata=_rule(choices=("stress trace", STRESS_TRACES)))
     geometry: str = field(default="predicted",
                           metadata=_rule(choices=("geometry mode", GEOMETRY_MODES)))
 

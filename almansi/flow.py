@@ -20,6 +20,7 @@ import numpy as np
 from .elements import p2_dbary, p2_values
 from .kernels.flow import assemble_flow
 from .kernels.solid import assemble_solid
+from .kernels.stress_jumps import assemble_stress_jumps, interior_edge_pairs, patch_dofs
 from .kernels.surface import GAUSS_S, GAUSS_W, assemble_surface, surface_edges
 from .mesh import Mesh
 from .newton import NewtonSolver
@@ -96,7 +97,9 @@ class Solid:
     lower: float = 1.0      # law weights, see almansi.constitutive
     upper: float = 0.0
     supg: float = 0.0       # SUPG coefficient of the stress transport (0: Galerkin)
-    surface_term: bool = True   # energy-neutral surface term, almansi.kernels.surface
+    cip: float = 0.0        # gradient-jump penalty of the stress, kernels/stress_jumps.py
+    surface_term: bool = False  # skew surface term, almansi.kernels.surface
+    trace: str = "transported"  # or "constrained": det B = 1 fixes it, kernels/solid.py
 
 
 class FlowProblem:
@@ -132,6 +135,17 @@ class FlowProblem:
             self._ca = ca[mesh.region[self.stress.tris] - 1]            # (n_s,)
             self._solid_tris = np.ascontiguousarray(mesh.triangles[self.stress.tris])
             self._edge_tri, self._edge_loc = surface_edges(mesh, self.stress.tris)
+            if self.solid.cip > 0:
+                self._pair_tri, self._pair_loc = interior_edge_pairs(mesh, self.stress.tris)
+                pd = patch_dofs(self.stress.sdofs, self._pair_tri)
+                blocks.append((pd, pd))
+            self._det_sign = 0.0
+            if self.solid.trace == "constrained":
+                s = self.solid
+                if (s.lower, s.upper) not in ((1.0, 0.0), (0.0, 1.0)):
+                    raise ValueError("a constrained trace needs the almansi or the "
+                                     "neo_hookean law")
+                self._det_sign = -1.0 if s.lower == 1.0 else 1.0
         self.pattern = build_pattern(self.n, blocks)
         self.mu = visc[mesh.region]                                     # (n_t,)
         self._fluid_rule = _RULE2 if (self.Re == 0 and force is None) else _RULE5
@@ -199,11 +213,17 @@ class FlowProblem:
             assemble_solid(verts, self._solid_tris, self.stress.sdofs, self._ca,
                            self.solid.lower, self.solid.upper, U, hist, wm, float(a0),
                            W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac,
-                           float(self.solid.supg))
+                           float(self.solid.supg), self._det_sign)
             if self.solid.surface_term:
                 assemble_surface(verts, self._solid_tris, self.stress.sdofs, self._ca,
                                  self._edge_tri, self._edge_loc, U, wm, GAUSS_S, GAUSS_W,
-                                 self.pattern.maps[1], data, R, jac)
+                                 self.pattern.maps[1], data, R, jac, self._det_sign != 0.0)
+            if self.solid.cip > 0:
+                assemble_stress_jumps(verts, self._solid_tris, self.stress.sdofs, self._ca,
+                                      self._pair_tri, self._pair_loc, U, wm,
+                                      float(self.solid.cip), GAUSS_S, GAUSS_W,
+                                      self.pattern.maps[2], data, R, jac,
+                                      self._det_sign != 0.0)
         R[self.dirichlet_rows] = U[self.dirichlet_rows] - self.dirichlet_values(t)
         if not jacobian:
             return None, R

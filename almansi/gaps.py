@@ -73,8 +73,9 @@ class SurfaceDistance:
         """(particle, shift) of surface image ``j``."""
         return j // 3, self.SHIFTS[j % 3]
 
-    def to_polygon(self, points: np.ndarray, k: int, shift: int = 0) -> np.ndarray:
-        """Distance ``(m,)`` from ``points (m, 2)`` to polygon ``k`` shifted by ``shift * L``.
+    def nearest(self, points: np.ndarray, k: int, shift: int = 0):
+        """Distance ``(m,)`` from ``points (m, 2)`` to polygon ``k`` shifted by
+        ``shift * L``, and the nearest vertex ``(m,)``.
 
         The nearest vertex is found with a k-d tree; the distance is then the smaller of
         the distances to the two polygon edges at that vertex."""
@@ -84,7 +85,11 @@ class SurfaceDistance:
         n = P.shape[0]
         d1 = _point_segment_distance(q, P[i], P[(i + 1) % n])
         d2 = _point_segment_distance(q, P[(i - 1) % n], P[i])
-        return np.minimum(d1, d2)
+        return np.minimum(d1, d2), i
+
+    def to_polygon(self, points: np.ndarray, k: int, shift: int = 0) -> np.ndarray:
+        """Distance ``(m,)`` from ``points (m, 2)`` to polygon ``k`` shifted by ``shift * L``."""
+        return self.nearest(points, k, shift)[0]
 
     def all(self, points: np.ndarray) -> np.ndarray:
         """Distances ``(m, 3 n_particles)`` to every surface image (see :meth:`image`)."""

@@ -111,10 +111,15 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
     p_cells = p_inv.reshape(-1, 3)
     ekey = edges[:, 0] * n_v + edges[:, 1]
     surface_mid = []
-    for s in surfaces:
+    for k, s in enumerate(surfaces):
         s = np.asarray(s, dtype=np.int64)
         a, b = s, np.roll(s, -1)
-        surface_mid.append(n_v + np.searchsorted(ekey, np.minimum(a, b) * n_v + np.maximum(a, b)))
+        skey = np.minimum(a, b) * n_v + np.maximum(a, b)
+        pos = np.minimum(np.searchsorted(ekey, skey), ekey.size - 1)
+        if np.any(ekey[pos] != skey):
+            raise ValueError(f"surface {k} is not a loop of mesh edges "
+                             f"({np.count_nonzero(ekey[pos] != skey)} edges missing)")
+        surface_mid.append(n_v + pos)
     wall_bottom = np.flatnonzero(np.abs(nodes[:, 1]) < tol)
     wall_top = np.flatnonzero(np.abs(nodes[:, 1] - H) < tol)
     return Mesh(vertices=vertices, triangles=triangles, region=region,

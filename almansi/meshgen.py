@@ -3,10 +3,13 @@
 The channel ``[x0, x0 + L] x [0, H]`` is one region (the fluid, attribute 0); each
 particle surface is a closed polygon of the requested number of nodes and encloses its
 own region (attribute k + 1).  The outer boundary nodes are placed here and triangle is
-told to add none (switch ``Y``), so the nodes on ``x = x0`` and ``x = x0 + L`` pair up
-for periodicity.  Element size is graded from the surface spacing of each particle,
+told to add none on any segment (switch ``YY``: ``Y`` alone protects only the outer
+boundary, and would let triangle split a particle surface, an interior segment), so the
+nodes on ``x = x0`` and ``x = x0 + L`` pair up for periodicity and every surface keeps
+exactly its nodes.  Element size is graded from the surface spacing of each particle,
 
-    h(x) = min(h_far, min_k (h_k + g * dist(x, surface_k))),   h_k = pi d_k / n_k,
+    h(x) = min(h_far, min_k (h_k(x) + g * dist(x, surface_k))),   h_k(x) the spacing of
+    surface k at its node nearest to x,
 
 and bounded in narrow gaps by ``h_gap`` (:mod:`almansi.gaps`), which puts
 ``gap_elements`` elements across every gap between particles (and their periodic
@@ -49,19 +52,25 @@ class ParticleShape:
 
 
 def _size_function(shapes, h_far, grading, L, H, gap_elements):
-    """Return h(points (m, 2)) -> (m,): graded from each surface's typical spacing
-    (the median edge, so a locally refined gap does not refine the whole particle) and
-    bounded by the gap size."""
-    dist = SurfaceDistance([s.points for s in shapes], L)
-    base = np.array([s.spacing for s in shapes])
-    h_gap = gap_size([s.points for s in shapes], L, H, gap_elements)
+    """Return h(points (m, 2)) -> (m,): graded from the local spacing of the nearest
+    surface node (the mean of its two edges, so a surface refined into a gap is met by
+    small elements there and by large ones elsewhere) and bounded by the gap size."""
+    polys = [s.points for s in shapes]
+    dist = SurfaceDistance(polys, L)
+    local = []
+    for P in polys:
+        seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
+        local.append(0.5 * (seg + np.roll(seg, 1)))              # (n_k,) at the vertices
+    h_gap = gap_size(polys, L, H, gap_elements)
 
     def h(p):
         p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
         out = np.full(p.shape[0], h_far)
-        if shapes:
-            d = dist.all(p).reshape(p.shape[0], len(shapes), 3).min(axis=2)  # (m, n_k)
-            out = np.minimum(out, (base[None, :] + grading * d).min(axis=1))
+        for k in range(len(polys)):
+            for s in SurfaceDistance.SHIFTS:
+                d, i = dist.nearest(p, k, s)
+                out = np.minimum(out, local[k][i] + grading * d)
+        if polys:
             out = np.minimum(out, np.maximum(h_gap(p), 1e-6 * h_far))
         return out
     return h
@@ -132,7 +141,7 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
         regions.append([*s.points.mean(0), k + 1, 0])
         offset += n
     pslg = dict(vertices=np.vstack(verts), segments=np.vstack(segs), regions=np.array(regions))
-    opts = f"pq{min_angle:g}YAa{np.sqrt(3) / 4 * far_size ** 2:.6g}"
+    opts = f"pq{min_angle:g}YYAa{np.sqrt(3) / 4 * far_size ** 2:.6g}"
     t = tr.triangulate(pslg, opts)
     for _ in range(max_passes):
         v, tri = t["vertices"], t["triangles"]
@@ -142,7 +151,7 @@ def channel_mesh(L: float, H: float, shapes=(), far_size: float = 0.5, grading: 
         area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
         if np.all(area <= 1.5 * target):
             break
-        t = tr.triangulate(dict(t, triangle_max_area=target), f"rpq{min_angle:g}YAa")
+        t = tr.triangulate(dict(t, triangle_max_area=target), f"rpq{min_angle:g}YYAa")
     v = t["vertices"]
     tri = t["triangles"]
     region = np.rint(t["triangle_attributes"][:, 0]).astype(np.int64)

@@ -87,7 +87,9 @@ def build_problem(case: Case, mesh=None) -> FlowProblem:
     if case.particles:
         lw = law(case.flow.law)
         solid = Solid(ca=tuple(case.particle_ca(i) for i in range(len(case.particles))),
-                      lower=lw.lower, upper=lw.upper, supg=case.solver.supg)
+                      lower=lw.lower, upper=lw.upper, supg=case.solver.supg,
+                      cip=case.solver.stress_jump_penalty,
+                      surface_term=case.solver.surface_term, trace=case.solver.stress_trace)
     return FlowProblem(mesh, case.flow.Re, wall_velocity=wall, solid=solid)
 
 
@@ -157,8 +159,8 @@ class Simulation:
         c = self.case
         return Stepper(self.problem if problem is None else problem, self.newton,
                        c.time.scheme, geometry=c.solver.geometry,
-                       surface_relax=c.mesh.surface_relax, base_spacing=self.base_spacing,
-                       gap_elements=c.mesh.gap_elements)
+                       surface_relax=c.mesh.surface_relax, surface_normals=c.mesh.surface_normals,
+                       base_spacing=self.base_spacing, gap_elements=c.mesh.gap_elements)
 
     # ------------------------------------------------------------------ remeshing
     #: a particle this close to the periodic cut (in diameters) triggers a remesh ...

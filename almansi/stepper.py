@@ -64,7 +64,8 @@ class Stepper:
 
     def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2",
                  geometry: str = "predicted", refactor_every: int = 10,
-                 surface_relax: float = 0.25, base_spacing=None, gap_elements: float = 0.0):
+                 surface_relax: float = 0.25, surface_normals: str = "upwind",
+                 base_spacing=None, gap_elements: float = 0.0):
         if geometry not in GEOMETRY_MODES:
             raise ValueError(f"unknown geometry mode '{geometry}' (valid: {', '.join(GEOMETRY_MODES)})")
         self.geometry = geometry
@@ -73,7 +74,8 @@ class Stepper:
         self.newton = newton
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
-        self.motion = (MeshMotion(problem.mesh, surface_relax, base_spacing, gap_elements)
+        self.motion = (MeshMotion(problem.mesh, surface_relax, surface_normals, base_spacing,
+                                  gap_elements)
                        if self.moving else None)
         m = problem.mesh
         self._vel_slots = (m.vel_dof, m.n_vel + m.vel_dof)

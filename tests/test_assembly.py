@@ -138,14 +138,16 @@ def test_residual_only_path_matches(small_mesh):
     assert np.array_equal(R, R2)
 
 
+@pytest.mark.parametrize("options", [{}, {"surface_term": True}, {"trace": "constrained"}],
+                         ids=["default", "surface-term", "constrained-trace"])
 @pytest.mark.parametrize("law_name", ["almansi", "neo_hookean"])
-def test_solid_jacobian_is_derivative_of_residual(small_mesh, law_name):
+def test_solid_jacobian_is_derivative_of_residual(small_mesh, law_name, options):
     from almansi.constitutive import law
     from almansi.flow import Solid
     lw = law(law_name)
     rng = np.random.default_rng(7)
     prob = FlowProblem(small_mesh, Re=0.5, solid=Solid(ca=(0.3,), lower=lw.lower,
-                                                       upper=lw.upper))
+                                                       upper=lw.upper, **options))
     U = rng.standard_normal(prob.n)
     hist = rng.standard_normal(prob.n)
     Wm = rng.standard_normal(prob.n)

@@ -3,7 +3,8 @@
 Exact (gamma = t):  almansi      tau = (0, gamma, -gamma^2) / Ca
                     neo_hookean  tau = (gamma^2, gamma, 0) / Ca
 The discrete stress must be uniform in space and match these up to the time
-discretization error, with the scheme's observed order.
+discretization error, with the scheme's observed order, with the trace transported
+or constrained by det B = 1 (the exact solution satisfies it).
 """
 import numpy as np
 import pytest
@@ -29,12 +30,13 @@ def solid_square():
     return build_mesh(t["vertices"], t["triangles"], region, (), L=1.0, H=1.0, x0=-10.0)
 
 
-def _shear_run(mesh, name, n_steps, t_end=1.0, scheme_name="bdf2"):
+def _shear_run(mesh, name, n_steps, t_end=1.0, scheme_name="bdf2", constrained=False):
     flow = FlowDofs.of(mesh)
     sd = StressDofs.of(mesh, flow)
     n = flow.n + sd.n
     pat = build_pattern(n, [(sd.sdofs, sd.sdofs)])
     lw = law(name)
+    det_sign = (-1.0 if lw.lower == 1.0 else 1.0) if constrained else 0.0
     U = np.zeros(n)
     U[mesh.vel_dof] = mesh.nodes[:, 1]                 # v = (y, 0)
     tau_rows = np.arange(flow.n, n)
@@ -49,25 +51,29 @@ def _shear_run(mesh, name, n_steps, t_end=1.0, scheme_name="bdf2"):
         a0, a1, a2 = scheme(scheme_name)(dt, dt_prev)
         hist = zero.copy()
         hist[tau_rows] = a1 * tau_now + a2 * tau_prev
-        U[tau_rows] = tau_now
-        data = np.zeros(pat.nnz)
-        R = np.zeros(n)
-        assemble_solid(mesh.vertices, tris, sd.sdofs, ca, lw.lower, lw.upper, U, hist, zero,
-                       a0, W5, _PHI5, _DPHI5, pat.maps[0], data, R, True, 0.0)
-        A = pat.matrix(data)[tau_rows][:, tau_rows]
-        # linear in tau at fixed velocity: one Newton step is exact
-        tau_new = tau_now - spla.spsolve(A.tocsc(), R[tau_rows])
+        tau_new = tau_now.copy()
+        # linear in tau at fixed velocity (one Newton step is exact) unless constrained
+        for _ in range(6 if constrained else 1):
+            U[tau_rows] = tau_new
+            data = np.zeros(pat.nnz)
+            R = np.zeros(n)
+            assemble_solid(mesh.vertices, tris, sd.sdofs, ca, lw.lower, lw.upper, U, hist,
+                           zero, a0, W5, _PHI5, _DPHI5, pat.maps[0], data, R, True, 0.0,
+                           det_sign)
+            A = pat.matrix(data)[tau_rows][:, tau_rows]
+            tau_new = tau_new - spla.spsolve(A.tocsc(), R[tau_rows])
         tau_prev, tau_now, dt_prev = tau_now, tau_new, dt
     return sd.stress(np.concatenate([np.zeros(flow.n), tau_now]))
 
 
+@pytest.mark.parametrize("constrained", [False, True], ids=["transported", "constrained"])
 @pytest.mark.parametrize("name", LAWS.names())
-def test_simple_shear_closed_form(solid_square, name):
+def test_simple_shear_closed_form(solid_square, name, constrained):
     exact = np.array(law(name).simple_shear(1.0, CA))
     errs = []
     steps = (8, 16, 32, 64)
     for n in steps:
-        tau = _shear_run(solid_square, name, n)
+        tau = _shear_run(solid_square, name, n, constrained=constrained)
         assert np.ptp(tau, axis=0).max() < 1e-8 * np.abs(tau).max()   # uniform in space
         errs.append(np.abs(tau.mean(0) - exact).max())
     order = np.polyfit(np.log(1.0 / np.array(steps)), np.log(errs), 1)[0]

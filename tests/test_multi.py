@@ -156,9 +156,6 @@ def test_particles_closer_than_min_gap_stop_the_run_with_state_saved(tmp_path):
     assert 0.0 < summary["final_time"] < 10.0
 
 
-@pytest.mark.xfail(reason="the solid stress grows without bound at a few nodes near the tip "
-                          "of one particle (t ~ 4.2), the instability that also stops Ca = 0.5 "
-                          "(docs/validation.md)", strict=False)
 def test_four_particles_through_encounters_and_crossings():
     """Reduced-resolution robustness: four particles in a short channel at Re = 0, with
     encounters, wall approaches and periodic crossings, run without failure; every

@@ -191,3 +191,25 @@ def test_implicit_and_predicted_geometry_agree():
     print(f"\nD(2): predicted {a['p0_D'][-1]:.5f}, implicit {b['p0_D'][-1]:.5f}")
     assert abs(a["p0_D"][-1] - b["p0_D"][-1]) < 0.005 * a["p0_D"][-1]
     assert abs(b["p0_area_error"][-1]) < 1e-3
+
+
+def test_large_deformation_stays_bounded():
+    """Ca = 0.5 (D ~ 0.47): the surface material at the tips is compressed to a stretch of
+    ~0.6; with chord normals and without the stress jump penalty the run blew up near the
+    tips at t = 2.3 on this mesh (docs/large_deformation.md).  Now it settles: the stress
+    stays a valid Almansi strain (B^-1 = I - Ca tau positive definite, det B ~ 1; the
+    drift of det B is a discretization error, 0.15 at 48 nodes, 0.01 at 150)."""
+    sim, s = _run(_case(Ca=0.5, t_end=8.0))
+    late = s["time"] >= 5.0
+    D = s["p0_D"][late]
+    tau = sim.problem.stress.stress(sim.state.U)
+    bxx, bxy, byy = 1 - 0.5 * tau[:, 0], -0.5 * tau[:, 1], 1 - 0.5 * tau[:, 2]
+    det = bxx * byy - bxy ** 2
+    lam = 0.5 * (bxx + byy) - np.sqrt(0.25 * (bxx - byy) ** 2 + bxy ** 2)
+    print(f"\nCa = 0.5: D = {D.mean():.4f} (+- {np.ptp(D) / 2:.4f}), phi = "
+          f"{s['p0_phi'][late].mean():.2f}, max |det B - 1| = {np.abs(det - 1).max():.3f}, "
+          f"min eig B^-1 = {lam.min():.3f}")
+    assert 0.43 < D.mean() < 0.50
+    assert np.ptp(D) < 0.04 * D.mean()
+    assert np.abs(det - 1).max() < 0.25 and lam.min() > 0.25
+    assert np.abs(s["p0_area_error"]).max() < 2e-3

@@ -151,8 +151,8 @@ def main(argv=None):
     for r in failed:
         out.append(f"- Ca = {r['Ca']}, Re = {r['Re']}, {r['n']} nodes: FAILED: {r['failed']}")
     if failed:
-        out.append("  (known gap: the solid stress blows up locally at surface nodes near the "
-                   "tips once D ~ 0.48; remeshing, SUPG and 220 surface nodes do not prevent it)")
+        out.append("  (see docs/large_deformation.md for the diagnostics of a large-deformation "
+                   "failure: tools/watch_stress.py)")
     out += ["", "## Table 1: Ca = 0.004, Re = 0.125 (solid side of the surface)", "",
             f"- max |tau_xx + tau_yy| = {t1['trace']:.4f} (target < 0.03)",
             f"- mean tau_xy = {t1['txy']:.4f} (target 2 +- 5%)",

@@ -19,9 +19,23 @@ where a0 tau + h is the time-discretized d tau/dt|_mesh.  With ``supg`` = alpha 
 the stress test function becomes S + delta (c . grad) S (streamline upwind
 Petrov-Galerkin), delta = alpha / sqrt((2 a0)^2 + (2 |c| / h)^2), h the element size
 over the degree: a consistent term that damps the grid-scale wiggles a purely
-hyperbolic transport can grow.  The Jacobian is exact with respect to (v, tau) at fixed
-mesh velocity, except for the dependence of the SUPG weight on v.  Local DOF order: vx (6), vy (6),
-tau_xx (6), tau_xy (6), tau_yy (6).
+hyperbolic transport can grow (the default damping is the gradient-jump penalty of
+kernels/stress_jumps.py instead, which does not fade with the time step).  The Jacobian
+is exact with respect to (v, tau) at fixed mesh velocity, except for the dependence of
+the SUPG weight on v.  Local DOF order: vx (6), vy (6), tau_xx (6), tau_xy (6), tau_yy (6).
+
+Constrained trace (``det_sign`` != 0).  In 2D the incompressible solid has det B = 1,
+so the isotropic part of tau is a function of its deviator: with B^-1 = I - Ca tau
+(almansi, det_sign = -1) or B = I + Ca tau (neo_hookean, +1),
+
+    tau_xx + tau_yy = det_sign (2 / Ca) (sqrt(1 + Ca^2 |dev tau|^2) - 1).
+
+The transported trace keeps det B = 1 only up to the discretization error, which
+accumulates along the closed paths of a tank-treading particle; the trace enters the
+deviatoric equations through F (as an effective modulus), and B stops being positive
+definite once the drift is large.  With the constraint, the xx and yy rows become the
+deviatoric row (xx - yy) / 2 and, at each stress node, the relation above; B is then
+positive definite for any deviator.
 """
 from __future__ import annotations
 
@@ -36,7 +50,7 @@ N_LOC = 30
 
 @njit(cache=True)
 def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0,
-                   wq, phi, dphi, smap, data, res, want_jac, supg):
+                   wq, phi, dphi, smap, data, res, want_jac, supg, det_sign):
     """Add the solid terms of every solid triangle.
 
     vertices (n_v, 2); triangles (n_s, 3) the solid triangles; sdofs (n_s, 30) global
@@ -185,9 +199,41 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
                     Ke[18 + i, 6 + j] -= gjx * fi
                     Ke[24 + i, j] += gjx * fi
                     Ke[24 + i, 6 + j] -= gjy * fi
+        if det_sign != 0.0:
+            _trace_from_deviator(Ke, Fe, te, Ca, det_sign, abs(area) / 3.0, want_jac)
         for i in range(N_LOC):
             res[sdofs[e, i]] += Fe[i]
         if want_jac:
             for i in range(N_LOC):
                 for j in range(N_LOC):
                     data[smap[e, i, j]] += Ke[i, j]
+
+
+@njit(cache=True, inline="always")
+def _trace_from_deviator(Ke, Fe, te, Ca, sign, w, want_jac):
+    """Replace the xx and yy stress rows of an element by the deviatoric normal row
+    (xx - yy) / 2 and, at every stress node, the incompressibility constraint
+    det(I + sign Ca tau) = 1 solved for the trace:
+
+        tau_xx + tau_yy = sign (2 / Ca) (sqrt(1 + Ca^2 |dev tau|^2) - 1),
+        |dev tau|^2 = ((tau_xx - tau_yy) / 2)^2 + tau_xy^2
+
+    (sign -1: B^-1 = I - Ca tau, almansi; +1: B = I + Ca tau, neo-Hookean).  ``w`` > 0
+    scales the constraint rows; the node's constraint is the same in every element."""
+    for i in range(6):
+        Fe[12 + i] = 0.5 * (Fe[12 + i] - Fe[24 + i])
+        if want_jac:
+            for j in range(N_LOC):
+                Ke[12 + i, j] = 0.5 * (Ke[12 + i, j] - Ke[24 + i, j])
+                Ke[24 + i, j] = 0.0
+        sd = 0.5 * (te[0, i] - te[2, i])
+        txy = te[1, i]
+        r = np.sqrt(1.0 + Ca * Ca * (sd * sd + txy * txy))
+        g = sign * (2.0 / Ca) * (r - 1.0)
+        Fe[24 + i] = w * (te[0, i] + te[2, i] - g)
+        if want_jac:
+            dgs = sign * 2.0 * Ca * sd / r
+            dgt = sign * 2.0 * Ca * txy / r
+            Ke[24 + i, 12 + i] = w * (1.0 - 0.5 * dgs)
+            Ke[24 + i, 24 + i] = w * (1.0 + 0.5 * dgs)
+            Ke[24 + i, 18 + i] = -w * dgt

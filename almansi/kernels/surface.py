@@ -8,9 +8,16 @@ Subtracting the boundary half,
 
     R_S -= 1/2 Ca int_surface (c . n) tau : S,
 
-makes the discrete transport neutral at the surface without inventing an inflow value;
-the term vanishes with the mesh size (c . n -> 0 on the true surface), so it is
-consistent.  Gauss-Legendre with 4 points per edge integrates the P2 x P2 x P2 product.
+makes the discrete transport neutral at the surface without inventing an inflow value.
+Off by default (``solver.surface_term``): it is consistent only to first order.  At a
+surface vertex the material velocity is tangent to the curve, at the angle h kappa / 2
+to each chord, so c . n is O(|c| h kappa), not small at the tips of an elongated
+particle (h kappa / 2 ~ 0.3 at Ca = 0.5 with 64 nodes), and the term then acts as a
+source -1/2 Ca (c . n) tau on every component there, trace included: it drives
+det B away from 1 at the tips (|det B - 1| = 0.05 at t = 1 with the term, 0.003
+without, Ca = 0.5, 64 nodes).  Plain Galerkin needs no boundary term (c . n = 0 on
+the true surface, so there is no inflow boundary).  Gauss-Legendre with 4 points per
+edge integrates the P2 x P2 x P2 product.
 """
 from __future__ import annotations
 
@@ -28,13 +35,14 @@ GAUSS_W = 0.5 * np.concatenate([_W[::-1], _W])
 
 @njit(cache=True)
 def assemble_surface(vertices, triangles, sdofs, ca, edge_tri, edge_loc, U, Wm,
-                     gs, gw, smap, data, res, want_jac):
+                     gs, gw, smap, data, res, want_jac, deviatoric_rows):
     """Add -1/2 Ca int (c . n) tau : S over every surface edge.
 
     vertices (n_v, 2); triangles (n_s, 3) solid triangles; sdofs (n_s, 30); ca (n_s,);
     edge_tri (n_se,) solid triangle of each surface edge, edge_loc (n_se,) its local
     edge (0: nodes 0-1, 1: 1-2, 2: 2-0); U, Wm (N,); gs, gw (n_g,) rule on [0, 1];
-    smap (n_s, 30, 30) CSR positions; data, res added to.
+    smap (n_s, 30, 30) CSR positions; data, res added to; with ``deviatoric_rows`` the
+    xx row takes (xx - yy) / 2 and the yy row nothing (constrained trace, kernels/solid.py).
     """
     n_se = edge_tri.shape[0]
     phi = np.empty(6)
@@ -75,18 +83,24 @@ def assemble_surface(vertices, triangles, sdofs, ca, edge_tri, edge_loc, U, Wm,
                 cy = U[sdofs[e, 6 + i]] - Wm[sdofs[e, 6 + i]]
                 cn += (cx * nx + cy * ny) * phi[i]
             w = -0.5 * Ca * gw[q] * length
-            for a in range(3):
+            for b in range(3):
+                # the term of component b goes to row a with weight cw
+                a = b
+                cw = 1.0
+                if deviatoric_rows and b != 1:
+                    a = 0
+                    cw = 0.5 if b == 0 else -0.5
                 ta = 0.0
                 for i in (ia, ib, im):
-                    ta += U[sdofs[e, 12 + 6 * a + i]] * phi[i]
+                    ta += U[sdofs[e, 12 + 6 * b + i]] * phi[i]
                 for i in (ia, ib, im):
                     r = 12 + 6 * a + i
-                    res[sdofs[e, r]] += w * cn * ta * phi[i]
+                    res[sdofs[e, r]] += cw * w * cn * ta * phi[i]
                     if want_jac:
                         for j in (ia, ib, im):
-                            data[smap[e, r, 12 + 6 * a + j]] += w * cn * phi[j] * phi[i]
-                            data[smap[e, r, j]] += w * nx * phi[j] * ta * phi[i]
-                            data[smap[e, r, 6 + j]] += w * ny * phi[j] * ta * phi[i]
+                            data[smap[e, r, 12 + 6 * b + j]] += cw * w * cn * phi[j] * phi[i]
+                            data[smap[e, r, j]] += cw * w * nx * phi[j] * ta * phi[i]
+                            data[smap[e, r, 6 + j]] += cw * w * ny * phi[j] * ta * phi[i]
 
 
 def surface_edges(mesh, solid_tris: np.ndarray):
