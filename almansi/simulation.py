@@ -56,7 +56,8 @@ from .progress import Progress
 from .rundir import CHECKPOINT, KNOWN_OUTPUTS, RESOLVED_CASE, RUN_LOG, TIMESERIES, \
     RunDirectory, truncate_timeseries
 from .shape import polygon_area_centroid
-from .gaps import cut_clearance, polygon_overlap, surface_targets, thinnest_gaps
+from .gaps import (choose_cut, cut_clearance, polygon_overlap, surface_targets,
+                   thinnest_gaps)
 from .remesh import Projector, needs_remesh, plan_remesh, remesh
 from .stepper import State, Stepper, StepRejected
 
@@ -186,7 +187,12 @@ class Simulation:
         polys = [mesh.vertices[s] for s in mesh.surfaces]
         c = cut_clearance(polys, mesh.x0, mesh.L)
         if c < self.CUT_TRIGGER * self.diameters.min():
-            return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
+            try:
+                alt = choose_cut(polys, mesh.L, mesh.x0, self.CUT_KEEP * self.diameters.min())
+            except ValueError as exc:       # the particles' x-extents cover the period
+                raise SolverFailure(f"{exc} (t = {self.state.t:.6g})") from exc
+            if cut_clearance(polys, alt, mesh.L) > 2 * c:      # only if it helps
+                return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
         if m.gap_elements > 0:
             targets = surface_targets(polys, mesh.L, mesh.H, m.gap_elements, self.base_spacing)
             for k, (P, h) in enumerate(zip(polys, targets)):
