@@ -153,6 +153,8 @@ def main(argv=None):
     if failed:
         out.append("  (see docs/large_deformation.md for the diagnostics of a large-deformation "
                    "failure: tools/watch_stress.py)")
+    out += ["", "D/Ca above 1 at small Ca is the walls' confinement: it falls to 1.013 at "
+            "H/d = 16 (`python tools/confinement.py`, docs/confinement.md)."]
     out += ["", "## Table 1: Ca = 0.004, Re = 0.125 (solid side of the surface)", "",
             f"- max |tau_xx + tau_yy| = {t1['trace']:.4f} (target < 0.03)",
             f"- mean tau_xy = {t1['txy']:.4f} (target 2 +- 5%)",
