@@ -234,11 +234,7 @@ def cmd_resume(args) -> int:
         from . import simulation
     except ImportError as exc:
         return _fail(f"the solver cannot be loaded: {exc}", 1)
-    resume = getattr(simulation, "resume", None)
-    if resume is None:
-        return _fail(f"{path}: resume: this version of almansi cannot resume runs "
-                     "(almansi.simulation has no resume)", 1)
-    status = _solve(lambda: resume(path, quiet=args.quiet), path)
+    status = _solve(lambda: simulation.resume(path, quiet=args.quiet), path)
     if status == 0:
         print(f"almansi: run directory {path}")
     return status

@@ -380,14 +380,6 @@ def test_run_subcommand_out_under_a_regular_file(workdir):
 
 # ----------------------------------------------------------------------------- resume wiring
 
-def _simulation_with_resume():
-    """almansi.simulation, or a skip while it has no ``resume``."""
-    import almansi.simulation as simulation
-    if not hasattr(simulation, "resume"):
-        pytest.skip("almansi.simulation.resume is not there yet")
-    return simulation
-
-
 def _run_dir(tmp_path):
     d = tmp_path / "r"
     rd = RunDirectory.create(d)
@@ -402,7 +394,7 @@ def load_case_text(tmp_path, text):
 
 
 def test_resume_calls_simulation_resume(tmp_path, monkeypatch, capsys):
-    simulation = _simulation_with_resume()
+    import almansi.simulation as simulation
     calls = []
     monkeypatch.setattr(simulation, "resume", lambda path, quiet: calls.append((path, quiet)))
     d = _run_dir(tmp_path)
@@ -416,12 +408,3 @@ def test_resume_calls_simulation_resume(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(simulation, "resume", fail)
     assert main(["resume", str(d)]) == 3
     assert "Newton did not converge" in capsys.readouterr().err
-
-
-def test_resume_without_resume_support_is_a_clear_error(tmp_path, monkeypatch, capsys):
-    import almansi.simulation as simulation
-    monkeypatch.delattr(simulation, "resume", raising=False)
-    d = _run_dir(tmp_path)
-    assert main(["resume", str(d)]) == 1
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "cannot resume runs" in err

@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from ..elements import P2_EDGES, affine_geometry
+from .surface import stress_row
 
 N_PATCH = 36
 
@@ -122,11 +123,7 @@ def assemble_stress_jumps(vertices, triangles, sdofs, ca, pair_tri, pair_loc, U,
                                 - U[sdofs[t1, 12 + 6 * a + i]] * dn[1, i])
             for b in range(3):
                 # the jump of component b tested in row a with weight cw
-                a = b
-                cw = 1.0
-                if deviatoric_rows and b != 1:
-                    a = 0
-                    cw = 0.5 if b == 0 else -0.5
+                a, cw = stress_row(b, deviatoric_rows)
                 for side in range(2):
                     sg = 1.0 if side == 0 else -1.0
                     for i in range(6):

@@ -26,6 +26,16 @@ from numba import njit
 
 from ..elements import P2_EDGES
 
+
+@njit(cache=True, inline="always")
+def stress_row(b, deviatoric_rows):
+    """Row (a) and weight (cw) that a term of stress component b goes to: its own row,
+    or, with the constrained trace (``deviatoric_rows``), the normal components into
+    the deviatoric row 0 as (xx - yy) / 2 (kernels/solid.py)."""
+    if deviatoric_rows and b != 1:
+        return 0, (0.5 if b == 0 else -0.5)
+    return b, 1.0
+
 #: Gauss-Legendre points on [0, 1] and weights (degree 7)
 _G = np.array([0.33998104358485626, 0.8611363115940526])
 GAUSS_S = np.concatenate([0.5 - 0.5 * _G[::-1], 0.5 + 0.5 * _G])
@@ -85,11 +95,7 @@ def assemble_surface(vertices, triangles, sdofs, ca, edge_tri, edge_loc, U, Wm,
             w = -0.5 * Ca * gw[q] * length
             for b in range(3):
                 # the term of component b goes to row a with weight cw
-                a = b
-                cw = 1.0
-                if deviatoric_rows and b != 1:
-                    a = 0
-                    cw = 0.5 if b == 0 else -0.5
+                a, cw = stress_row(b, deviatoric_rows)
                 ta = 0.0
                 for i in (ia, ib, im):
                     ta += U[sdofs[e, 12 + 6 * b + i]] * phi[i]
