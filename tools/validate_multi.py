@@ -229,16 +229,19 @@ def _figures(two, re_):
         fig.savefig(FIGS / "two_particles.png", dpi=120)
         plt.close(fig)
     if re_:
-        fig, ax = plt.subplots(1, len(re_["shapes"]), figsize=(11, 3))
+        fig, ax = plt.subplots(1, len(re_["shapes"]), figsize=(12, 3.2))
         for axi, (Re, xy) in zip(np.atleast_1d(ax), re_["shapes"].items()):
             xy = np.asarray(xy)
             c = xy.mean(0)
             axi.fill(xy[:, 0] - c[0], xy[:, 1] - c[1], alpha=0.4)
             axi.plot(np.append(xy[:, 0], xy[0, 0]) - c[0], np.append(xy[:, 1], xy[0, 1]) - c[1])
             axi.set_aspect("equal")
-            axi.set_xlim(-0.9, 0.9)
-            axi.set_ylim(-0.6, 0.6)
-            axi.set_title(f"Re = {Re}")
+            axi.set_xlim(-1.3, 1.3)
+            axi.set_ylim(-0.8, 0.8)
+            row = next((r for r in re_["rows"] if f"{r['Re']:g}" == Re), None)
+            note = "" if row is None or row["status"] == "completed" else \
+                f"\n({row['status']} at t = {row['final_time']:.3g})"
+            axi.set_title(f"Re = {Re}{note}", fontsize=9)
         fig.suptitle("Ca = 0.2, final shapes")
         fig.tight_layout()
         fig.savefig(FIGS / "finite_re_shapes.png", dpi=120)
