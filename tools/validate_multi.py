@@ -109,17 +109,18 @@ def part_single(a):
 def part_re(a):
     rows = []
     shapes = {}
-    for Re in (5.0, 10.0, 20.0, 50.0):
+    for Re in a.res:
         d = {"flow": {"Re": Re, "Ca": 0.2},
              "channel": {"H": 8.0, "L": 16.0, "initial_flow": "shear"},
              "particles": [{"center": [8.0, 4.0]}], "mesh": mesh_keys(a.nodes),
+             "solver": {"stress_trace": a.stress_trace},
              "time": {"t_end": a.t_end_re, "dt": 0.01},
              "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
         out = pathlib.Path(a.workdir) / f"re{Re:g}"
         summary, ts, wall = _run(d, out)
         p = summary["particles"][0]
         last = ts["time"] > ts["time"][-1] - 5.0
-        rows.append(dict(Re=Re, status=summary["status"], message=summary["message"],
+        rows.append(dict(Re=Re, stress_trace=a.stress_trace, status=summary["status"], message=summary["message"],
                          final_time=summary["final_time"], D=p["D"], phi=p["phi"],
                          D_range_last5=float(np.ptp(ts["p0_D"][last])),
                          max_area_error=p["max_abs_area_error"], steps=summary["steps"],
@@ -128,7 +129,15 @@ def part_re(a):
         xy = np.genfromtxt(files[-1], delimiter=",", skip_header=2)[:, 1:3]
         shapes[f"{Re:g}"] = xy.tolist()
         print(rows[-1], flush=True)
-    _save("re", dict(nodes=a.nodes, rows=rows, shapes=shapes))
+    # rows of other Re values stored earlier are kept (a rerun of some Re replaces them)
+    old = _load("re")
+    if old and old.get("nodes") == a.nodes:
+        done = {r["Re"] for r in rows}
+        rows = sorted([r for r in old["rows"] if r["Re"] not in done] + rows,
+                      key=lambda r: r["Re"])
+        shapes = {**{k: v for k, v in old["shapes"].items() if float(k) not in done}, **shapes}
+    _save("re", dict(nodes=a.nodes, rows=rows, shapes=dict(sorted(shapes.items(),
+                                                                  key=lambda kv: float(kv[0])))))
 
 
 def six_centers(seed: int = 7, n: int = 6, L: float = 16.0, H: float = 8.0):
@@ -324,6 +333,10 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=60.0, help="end time of the two-particle run")
     ap.add_argument("--tol", type=float, default=1e-3, help="time.tol of the two-particle run")
     ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
+    ap.add_argument("--stress-trace", default="transported", choices=("transported", "constrained"),
+                    help="solver.stress_trace of the Re runs")
+    ap.add_argument("--res", type=float, nargs="*", default=(5.0, 10.0, 20.0, 50.0),
+                    help="the Re values of the Re runs")
     ap.add_argument("--workdir", default=None, help="where the runs go (default: a temp dir)")
     ap.add_argument("--resume", action="store_true",
                     help="continue runs from the checkpoints in --workdir")
