@@ -295,6 +295,10 @@ def report(_a):
             lines.append(f"| {r['Re']:g} | {r['status']} | {r['final_time']:.4g} | {r['D']:.4f} "
                          f"| {r['phi']:.2f} | {r['D_range_last5']:.1e} | "
                          f"{r['max_area_error']:.1e} | {r['steps']} | {r['wall_seconds']:.0f} |")
+        for r in re_["rows"]:
+            if r["status"] != "completed":
+                lines += ["", f"Re = {r['Re']:g} ({r.get('stress_trace', 'transported')} "
+                          f"trace): {r['message']}"]
         lines += ["", "![finite Re shapes](figures/finite_re_shapes.png)", ""]
     if six:
         lines += [f"**Six particles** (H = 8, L = 16, Re = 0.1, Ca = 0.2, random centers, "
