@@ -198,6 +198,22 @@ _ORDER = ("flow", "channel", "particles", "mesh", "time", "output", "solver")
 
 # ----------------------------------------------------------------------------- reading
 
+def input_file(path, default_name: str, kind: str) -> pathlib.Path:
+    """The file a path names: the path itself, or ``default_name`` inside a directory.
+
+    Raises
+    ------
+    CaseError : the directory has no such file, or the file does not exist.
+    """
+    path = pathlib.Path(path)
+    file = path / default_name if path.is_dir() else path
+    if path.is_dir() and not file.is_file():
+        raise CaseError(f"{path}: no {default_name} in this directory")
+    if not file.exists():
+        raise CaseError(f"{file}: no such {kind} file")
+    return file
+
+
 def load_case(path, overrides=()) -> Case:
     """Read and validate a case file.
 
@@ -217,12 +233,7 @@ def load_case(path, overrides=()) -> Case:
     CaseError
         If the file is missing or unreadable, or the case is invalid.
     """
-    path = pathlib.Path(path)
-    file = path / CASE_FILE if path.is_dir() else path
-    if path.is_dir() and not file.is_file():
-        raise CaseError(f"{path}: no {CASE_FILE} in this directory")
-    if not file.exists():
-        raise CaseError(f"{file}: no such case file")
+    file = input_file(path, CASE_FILE, "case")
     source = str(file)
     try:
         data = tomllib.loads(file.read_bytes().decode("utf-8"))

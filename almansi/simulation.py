@@ -268,10 +268,12 @@ class Simulation:
             return ""
         tau = prob.stress.stress(state.U)                                # (n_tau, 3)
         mesh = prob.mesh
-        node_reg = np.zeros(mesh.nodes.shape[0], dtype=np.int64)
-        node_reg[mesh.cells[prob.stress.tris]] = mesh.region[prob.stress.tris][:, None]
-        reg = node_reg[prob.stress.node]
-        ca = np.asarray(prob.solid.ca)[reg - 1]
+        if getattr(self, "_tau_region", (None,))[0] is not prob:   # once per mesh
+            node_reg = np.zeros(mesh.nodes.shape[0], dtype=np.int64)
+            node_reg[mesh.cells[prob.stress.tris]] = mesh.region[prob.stress.tris][:, None]
+            reg = node_reg[prob.stress.node]                           # (n_tau,)
+            self._tau_region = (prob, reg, np.asarray(prob.solid.ca)[reg - 1])
+        _, reg, ca = self._tau_region
         lw = law(self.case.flow.law)
         ok = admissible(lw.lower, lw.upper, tau, ca)
         if ok.all():

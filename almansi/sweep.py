@@ -45,7 +45,7 @@ import uuid
 from dataclasses import dataclass
 
 from .case import (CASE_FILE, Case, CaseError, _describe, _syntax_message, _toml_value, _unknown,
-                   apply_overrides, case_from_dict, load_case, tomllib)
+                   apply_overrides, case_from_dict, input_file, load_case, tomllib)
 from .rundir import RESOLVED_CASE, SUMMARY, RunDirError
 
 #: File name looked for when a sweep path is a directory.
@@ -112,12 +112,7 @@ def load_sweep(path) -> Sweep:
     CaseError
         On the first problem, with a one-line message naming the file and the key.
     """
-    path = pathlib.Path(path)
-    file = path / SWEEP_FILE if path.is_dir() else path
-    if path.is_dir() and not file.is_file():
-        raise CaseError(f"{path}: no {SWEEP_FILE} in this directory")
-    if not file.exists():
-        raise CaseError(f"{file}: no such sweep file")
+    file = input_file(path, SWEEP_FILE, "sweep")
     src = str(file)
     data = _read_toml(file, src)
     folder = pathlib.Path(os.path.abspath(file)).parent
