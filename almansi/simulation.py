@@ -343,23 +343,46 @@ class Simulation:
                 w0 * h[-1].X + w1 * h[-2].X + w2 * h[-3].X)
 
     def _error(self, new) -> float | None:
-        """Scaled local error estimate of the step that produced ``new`` (<= 1 is good)."""
-        if len(self.history) < 3 or self.case.time.scheme != "bdf2":
+        """Scaled local error estimate of the step that produced ``new`` (<= 1 is good).
+
+        The step is compared with the extrapolation of the previous levels to the new
+        time (Milne's device).  BDF2 against the quadratic through the last three
+        levels: the estimate is 2/7 of the difference.  BDF1 (local error
+        (dt^2 / 2) u'') against the line through the last two: the difference is
+        (u'' / 2) dt (2 dt + dt_prev), so the estimate is dt / (2 dt + dt_prev) of it."""
+        scheme = self.case.time.scheme
+        if scheme == "bdf2":
+            if len(self.history) < 3:
+                return None
+            s = (self.history[-1], self.history[-2], self.history[-3])
+            w = self._extrapolation_weights(new.t)
+            factor = 2 / 7
+        elif scheme == "bdf1":
+            if len(self.history) < 2:
+                return None
+            s = (self.history[-1], self.history[-2])
+            dt, dt_prev = new.t - s[0].t, s[0].t - s[1].t
+            w = ((new.t - s[1].t) / dt_prev, -dt / dt_prev)
+            factor = dt / (2 * dt + dt_prev)
+        else:
             return None
-        s0, s1, s2 = self.history[-1], self.history[-2], self.history[-3]
-        w0, w1, w2 = self._extrapolation_weights(new.t)
         tol = self.case.time.tol
         err = 0.0
         for sl in self._err_slots:
-            pred = w0 * s0.U[sl] + w1 * s1.U[sl] + w2 * s2.U[sl]
+            pred = sum(wk * sk.U[sl] for wk, sk in zip(w, s))
             scale = tol * max(1.0, float(np.max(np.abs(new.U[sl]))))
-            err = max(err, (2 / 7) * float(np.max(np.abs(new.U[sl] - pred))) / scale)
+            err = max(err, factor * float(np.max(np.abs(new.U[sl] - pred))) / scale)
         if self._surface.size:
             sv = self._surface
-            pred = w0 * s0.X[sv] + w1 * s1.X[sv] + w2 * s2.X[sv]
-            err = max(err, (2 / 7) * float(np.max(np.abs(new.X[sv] - pred)))
+            pred = sum(wk * sk.X[sv] for wk, sk in zip(w, s))
+            err = max(err, factor * float(np.max(np.abs(new.X[sv] - pred)))
                       / (tol * self._scale_x))
         return err
+
+    @property
+    def _order(self) -> int:
+        """Order of the time scheme: the local error grows as dt^(order + 1)."""
+        return 1 if self.case.time.scheme == "bdf1" else 2
 
     # ------------------------------------------------------------------ stepping
     def advance_to(self, t_target: float, on_step=None) -> None:
@@ -390,7 +413,7 @@ class Simulation:
             return
         err = self._error(new) if tc.adaptive else None
         if err is not None and err > 1.0:
-            self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / 3)),
+            self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / (self._order + 1))),
                          f"local error estimate {err:.2f} x tol")
             return
         why = self.stress_check(new)
@@ -410,7 +433,7 @@ class Simulation:
             raise SolverFailure(why)
         self.maybe_remesh()
         if err is not None:
-            grow = 0.9 * max(err, 1e-10) ** (-1 / 3)
+            grow = 0.9 * max(err, 1e-10) ** (-1 / (self._order + 1))
             # a step shortened to land on an output time does not shrink the next one
             base = max(dt, self.dt) if n_left == 1 else dt
             self.dt = float(np.clip(base * min(2.0, max(0.5, grow)), tc.dt_min, tc.dt_max))

@@ -14,40 +14,16 @@ import argparse
 import pathlib
 import sys
 import time
-from collections import defaultdict
 
 import numpy as np
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
+from profiling import TIMERS, instrument  # noqa: E402
 from single_runs import make_case  # noqa: E402
 
-from almansi import ale, flow, linsolve  # noqa: E402
+from almansi import linsolve  # noqa: E402
 from almansi.simulation import Simulation  # noqa: E402
-
-TIMERS = defaultdict(float)
-
-
-def _timed(owner, name, label):
-    fn = getattr(owner, name)
-
-    def wrapper(*a, **k):
-        t = time.perf_counter()
-        try:
-            return fn(*a, **k)
-        finally:
-            TIMERS[label] += time.perf_counter() - t
-    setattr(owner, name, wrapper)
-
-
-def instrument():
-    _timed(flow.FlowProblem, "assemble", "assembly")
-    _timed(linsolve.LinearSolver, "factor", "factorization")
-    _timed(linsolve.Factorization, "solve", "back-solve")
-    _timed(ale.MeshMotion, "velocity", "mesh motion")
-    _timed(ale.MeshMotion, "refactor", "mesh motion")
-    _timed(Simulation, "row", "diagnostics")
-
 
 def gmres_ilu(A, b, tol=1e-8):
     """The paper's choice: ILU (drop 1e-5, fill 20) + restarted GMRES; seconds, iterations."""

@@ -1,0 +1,225 @@
+"""Work against precision: error in the steady deformation D against wall time.
+
+One particle, Ca = 0.2, H = 8, L = 16, at Re = 0.125 and in the Stokes limit Re = 0,
+over meshes (surface nodes, element sizes scaled with them as in validate_multi) x
+time-step settings (the adaptive control's ``time.tol``) x every registered time scheme
+x every linear solver that is installed.  Each run goes from rest to ``--t-end`` (the
+shape is steady, within 0.05%, from about t = 5); its D is the mean over the last
+2 time units and its wall time is that of the whole run, setup included, in a fresh
+process.  The error is |D / D_ref - 1| against a reference run on a finer mesh with a
+tighter step (``--ref-nodes``, ``--ref-tol``, BDF2), stated in the output.
+
+    python tools/bench_work_precision.py [--nodes 48 72 100] [--tols 1e-2 3e-3 1e-3]
+                                         [--res 0.125 0] [--write]
+
+``--write`` stores the rows in docs/data/work_precision.json, draws
+docs/figures/work_precision.png (log error against log wall time, the Pareto front of
+each Re marked) and writes the table into docs/benchmarks.md between the
+``work-precision`` markers.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data" / "work_precision.json"
+FIG = ROOT / "docs" / "figures" / "work_precision.png"
+DOC = ROOT / "docs" / "benchmarks.md"
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+BEGIN, END = "<!-- work-precision:begin -->", "<!-- work-precision:end -->"
+
+
+def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: float) -> dict:
+    """Run in this process (called in a fresh one) and return its figures."""
+    from single_runs import make_case
+    from validate_multi import mesh_keys
+
+    from almansi.simulation import Simulation
+
+    t0 = time.perf_counter()
+    case = make_case(flow={"Re": Re}, mesh=mesh_keys(nodes),
+                     time={"t_end": t_end, "tol": tol, "scheme": scheme},
+                     solver={"linear": solver})
+    sim = Simulation(case)
+    T, D = [], []
+    for t in np.arange(0.1, t_end + 1e-9, 0.1):
+        sim.advance_to(float(t))
+        T.append(t)
+        D.append(sim.row(t0)["p0_D"])
+    wall = time.perf_counter() - t0
+    T, D = np.array(T), np.array(D)
+    last = T >= t_end - 2.0
+    return dict(Re=Re, nodes=nodes, tol=tol, scheme=scheme, solver=solver, t_end=t_end,
+                triangles=int(sim.problem.mesh.n_triangles), D=float(D[last].mean()),
+                D_range_last2=float(np.ptp(D[last])), wall_s=wall, steps=int(sim.state.step),
+                rejected=int(sim.rejected), newton=int(sim.newton_iterations),
+                factorizations=int(sim.newton.total_factorizations))
+
+
+def in_fresh_process(*args) -> dict:
+    r = subprocess.run([sys.executable, __file__, "--one", *map(str, args)],
+                       capture_output=True, text=True, cwd=ROOT)
+    if r.returncode != 0:
+        return dict(zip(("Re", "nodes", "tol", "scheme", "solver", "t_end"), args),
+                    failed=r.stderr.strip().splitlines()[-1] if r.stderr else "failed")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def solvers() -> list[str]:
+    from almansi.registry import LINEAR_SOLVERS
+    out = []
+    for name in LINEAR_SOLVERS:
+        try:
+            from almansi.linsolve import make_solver
+            make_solver(name)
+            out.append(name)
+        except Exception:             # an optional backend that is not installed
+            pass
+    return out
+
+
+def pareto(rows: list[dict]) -> set[int]:
+    """Indices of the rows that no other row beats in both error and wall time."""
+    keep = set()
+    for i, r in enumerate(rows):
+        if not any(q["wall_s"] <= r["wall_s"] and q["error"] <= r["error"]
+                   and (q["wall_s"] < r["wall_s"] or q["error"] < r["error"])
+                   for q in rows):
+            keep.add(i)
+    return keep
+
+
+def table(data: dict) -> list[str]:
+    lines = []
+    for Re, ref in data["references"].items():
+        rows = [r for r in data["rows"] if r.get("Re") == float(Re) and "error" in r]
+        front = pareto(rows)
+        lines += [f"**Re = {Re}**: reference D = {ref['D']:.6f} ({ref['nodes']} surface nodes, "
+                  f"{ref['triangles']} triangles, tol {ref['tol']:g}, {ref['scheme']}; "
+                  f"{ref['wall_s']:.0f} s).", "",
+                  "| nodes | triangles | tol | scheme | solver | D | error | wall (s) | steps "
+                  "| rejected | Newton | factorizations | Pareto |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for i, r in enumerate(rows):
+            lines.append(f"| {r['nodes']} | {r['triangles']} | {r['tol']:g} | {r['scheme']} | "
+                         f"{r['solver']} | {r['D']:.5f} | {r['error']:.1e} | {r['wall_s']:.1f} | "
+                         f"{r['steps']} | {r['rejected']} | {r['newton']} | "
+                         f"{r['factorizations']} | {'yes' if i in front else ''} |")
+        failed = [r for r in data["rows"] if r.get("Re") == float(Re) and "failed" in r]
+        for r in failed:
+            lines.append(f"| {r['nodes']} | | {r['tol']} | {r['scheme']} | {r['solver']} | "
+                         f"failed: {r['failed']} | | | | | | | |")
+        lines.append("")
+    return lines
+
+
+def plot(data: dict) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(data["references"]), figsize=(11, 4.5), squeeze=False)
+    marks = {"bdf2": "o", "bdf1": "s"}
+    for ax, Re in zip(axes[0], data["references"]):
+        rows = [r for r in data["rows"] if r.get("Re") == float(Re) and "error" in r]
+        nodes = sorted({r["nodes"] for r in rows})
+        for k, n in enumerate(nodes):
+            for sch, m in marks.items():
+                sel = [r for r in rows if r["nodes"] == n and r["scheme"] == sch]
+                if sel:
+                    ax.loglog([r["wall_s"] for r in sel], [max(r["error"], 1e-7) for r in sel],
+                              m, color=f"C{k}", mfc="none" if sch == "bdf1" else f"C{k}",
+                              label=f"{n} nodes, {sch}")
+        front = sorted((rows[i] for i in pareto(rows)), key=lambda r: r["wall_s"])
+        ax.loglog([r["wall_s"] for r in front], [max(r["error"], 1e-7) for r in front], "k--",
+                  lw=1, label="Pareto front")
+        ax.set_xlabel("wall time of the run (s)")
+        ax.set_ylabel("|D / D_ref - 1|")
+        ax.set_title(f"Ca = 0.2, Re = {Re}")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    FIG.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIG, dpi=120)
+
+
+def write_doc(lines: list[str], cmd: str) -> None:
+    text = DOC.read_text()
+    block = "\n".join([BEGIN, "## Work against precision (`tools/bench_work_precision.py`)", "",
+                       f"`{cmd}`", "", *lines,
+                       "![work-precision](figures/work_precision.png)", "", END])
+    if BEGIN in text:
+        a, b = text.index(BEGIN), text.index(END) + len(END)
+        text = text[:a] + block + text[b:]
+    else:
+        text = text.rstrip() + "\n\n" + block + "\n"
+    DOC.write_text(text)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", type=int, nargs="+", default=(48, 72, 100))
+    ap.add_argument("--tols", type=float, nargs="+", default=(1e-2, 3e-3, 1e-3))
+    ap.add_argument("--res", type=float, nargs="+", default=(0.125, 0.0))
+    ap.add_argument("--schemes", nargs="+", default=None, help="default: every registered one")
+    ap.add_argument("--t-end", type=float, default=10.0)
+    ap.add_argument("--ref-nodes", type=int, default=150)
+    ap.add_argument("--ref-tol", type=float, default=3e-4)
+    ap.add_argument("--one", nargs=6, help=argparse.SUPPRESS)
+    ap.add_argument("--write", action="store_true")
+    ap.add_argument("--report", action="store_true", help="only rewrite the docs from the JSON")
+    a = ap.parse_args(argv)
+    if a.one:
+        Re, nodes, tol, scheme, solver, t_end = a.one
+        print(json.dumps(one_run(float(Re), int(nodes), float(tol), scheme, solver,
+                                 float(t_end))))
+        return
+    cmd = "python tools/bench_work_precision.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    if a.report:
+        data = json.loads(DATA.read_text())
+        write_doc(table(data), data["command"])
+        plot(data)
+        return
+    from almansi.registry import TIME_SCHEMES
+    schemes = a.schemes or list(TIME_SCHEMES)
+    names = solvers()
+    print(f"time schemes {schemes}; linear solvers installed {names}", flush=True)
+    data = {"command": cmd.strip(), "references": {}, "rows": []}
+    for Re in a.res:
+        ref = in_fresh_process(Re, a.ref_nodes, a.ref_tol, "bdf2", names[0], a.t_end)
+        if "failed" in ref:
+            raise SystemExit(f"reference run failed: {ref['failed']}")
+        data["references"][f"{Re:g}"] = ref
+        print(f"Re = {Re:g} reference: D = {ref['D']:.6f} ({ref['wall_s']:.0f} s)", flush=True)
+        for nodes in a.nodes:
+            for tol in a.tols:
+                for scheme in schemes:
+                    for solver in names:
+                        r = in_fresh_process(Re, nodes, tol, scheme, solver, a.t_end)
+                        if "failed" not in r:
+                            r["error"] = abs(r["D"] / ref["D"] - 1.0)
+                            print(f"  {nodes} nodes tol {tol:g} {scheme} {solver}: "
+                                  f"D = {r['D']:.5f}, error {r['error']:.1e}, "
+                                  f"{r['wall_s']:.1f} s, {r['steps']} steps", flush=True)
+                        else:
+                            print(f"  {nodes} nodes tol {tol:g} {scheme} {solver}: "
+                                  f"failed: {r['failed']}", flush=True)
+                        data["rows"].append(r)
+    print("\n".join(table(data)))
+    if a.write:
+        DATA.parent.mkdir(parents=True, exist_ok=True)
+        DATA.write_text(json.dumps(data, indent=1))
+        write_doc(table(data), data["command"])
+        plot(data)
+        print(f"wrote {DATA}, {FIG} and the table in {DOC}")
+
+
+if __name__ == "__main__":
+    main()
