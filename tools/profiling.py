@@ -70,3 +70,14 @@ def timed_steps(sim: Simulation, n: int) -> list[float]:
         sim.advance_to(sim.state.t + sim.dt)
         out.append(time.perf_counter() - t)
     return out
+
+
+def instrument_checks() -> None:
+    """Also time the per-step checks: mesh quality and gaps (remesh_reason), gap and
+    overlap (gap_check), stress admissibility (stress_check)."""
+    if getattr(Simulation, "_checks_timed", False):
+        return
+    _timed(Simulation, "remesh_reason", "quality check")
+    _timed(Simulation, "gap_check", "gap check")
+    _timed(Simulation, "stress_check", "stress check")
+    Simulation._checks_timed = True
