@@ -165,6 +165,20 @@ class FlowProblem:
         self._zeros = np.zeros(self.n)
 
     # ---------------------------------------------------------------- boundary data
+    def dof_coordinates(self) -> np.ndarray:
+        """Position of every unknown on the mesh as made, ``(n, 2)``: velocity at its
+        node (a periodic pair at one of the two), pressure at its vertex, stress at its
+        node.  The geometric fill-reducing ordering cuts the mesh with these."""
+        m = self.mesh
+        vel = np.zeros((m.n_vel, 2))
+        vel[m.vel_dof] = m.nodes
+        parts = [vel, vel, m.vertices[m.p_vertex]]
+        if self.solid is not None:
+            parts.append(np.repeat(m.nodes[self.stress.node], 3, axis=0))
+        xy = np.vstack(parts)
+        assert xy.shape[0] == self.n
+        return xy
+
     def dirichlet_values(self, t: float) -> np.ndarray:
         """Values of the Dirichlet rows at time t, ``(n_dirichlet,)``."""
         xy = self.mesh.nodes[self._wall_nodes]

@@ -9,7 +9,10 @@ registered under the names of :data:`almansi.registry.LINEAR_SOLVERS`:
     :func:`scipy.sparse.linalg.splu` on a symmetrically permuted, equilibrated matrix.
     The fill-reducing permutation is a nested dissection of the graph of ``A + A^T``:
     METIS (through the optional ``pymetis``) when it can be imported, otherwise the
-    numpy/scipy-only nested dissection of this module (:func:`nested_dissection`).
+    numpy/scipy-only nested dissection of this module that cuts the mesh along straight
+    lines through the positions of the unknowns (:func:`geometric_nested_dissection`,
+    about 1.2x METIS's fill on our Jacobians), or, without positions, the graph-only
+    :func:`nested_dissection` (about 2x).
     The matrix is scaled by a few Ruiz equilibration sweeps before factoring, so that the
     small threshold ``diag_pivot_thresh=0.001`` keeps nearly all pivots on the diagonal
     (off-diagonal pivots destroy the nested-dissection ordering).  The first solve after
@@ -58,6 +61,7 @@ __all__ = [
     "linear_solvers",
     "make_solver",
     "nested_dissection",
+    "geometric_nested_dissection",
     "fill_reducing_ordering",
     "symmetric_structure",
 ]
@@ -337,6 +341,118 @@ def nested_dissection(S, *, leaf_size: int = 64, balance: float = 0.3,
     return np.argsort(rank[group], kind="stable")
 
 
+def _min_vertex_cover(ip, ix, a):
+    """A minimum vertex cover of the edges between the vertex sets ``a`` and ``~a``.
+
+    Those edges form a bipartite graph; by Koenig's theorem a maximum matching gives a
+    minimum cover: the left vertices not reached by alternating paths from the unmatched
+    left vertices, and the right vertices that are.  Removing the cover disconnects the
+    two sets with as few vertices as that cut allows (the separator)."""
+    m = len(a)
+    rowid = np.repeat(np.arange(m), np.diff(ip))
+    cross = a[rowid] & ~a[ix]
+    u, v = rowid[cross], ix[cross]
+    if u.size == 0:
+        return np.zeros(0, np.int64)
+    left, ui = np.unique(u, return_inverse=True)
+    right, vi = np.unique(v, return_inverse=True)
+    M = sp.csr_matrix((np.ones(u.size, np.int8), (ui, vi)), shape=(left.size, right.size))
+    match = csgraph.maximum_bipartite_matching(M, perm_type="column")    # (n_left,)
+    right_match = np.full(right.size, -1, np.int64)
+    ok = match >= 0
+    right_match[match[ok]] = np.flatnonzero(ok)
+    seen_l = ~ok
+    seen_r = np.zeros(right.size, bool)
+    frontier = np.flatnonzero(seen_l)
+    while frontier.size:
+        cols, _ = _gather_rows(M.indptr, M.indices, frontier)
+        cols = np.unique(cols)
+        cols = cols[~seen_r[cols]]
+        seen_r[cols] = True
+        rows = right_match[cols]
+        rows = rows[rows >= 0]
+        rows = np.unique(rows[~seen_l[rows]])
+        seen_l[rows] = True
+        frontier = rows
+    return np.concatenate([left[~seen_l], right[seen_r]])
+
+
+def geometric_nested_dissection(S, xy, *, leaf_size: int = 64,
+                                quantiles=(0.4, 0.5, 0.6), search_weight: int = 4096) -> np.ndarray:
+    """A nested-dissection ordering from the positions of the unknowns.
+
+    For finite-element matrices every unknown sits at a point ``xy[i]`` of the mesh,
+    and a straight cut through the mesh separates it with O(sqrt n) unknowns.  Each
+    subgraph is cut across each axis at a few quantiles of its points; the separator of
+    a cut is a minimum vertex cover of the edges that cross it
+    (:func:`_min_vertex_cover`), and the smallest separator (relative to the weight of
+    the smaller side) is taken; subgraphs lighter than ``search_weight`` are only cut
+    at the median of their longer extent (their separators are small anyway).  Periodic couplings need no special case: edges across
+    a periodic boundary cross the cut too and are covered.  Indistinguishable vertices
+    are merged first; subgraphs of weight at most ``leaf_size`` are ordered by reverse
+    Cuthill-McKee.
+
+    Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
+    """
+    S = sp.csr_matrix(S)
+    n = S.shape[0]
+    xy = np.asarray(xy, float)
+    if xy.shape != (n, 2):
+        raise ValueError(f"xy must have shape ({n}, 2), got {xy.shape}")
+    if n == 0:
+        return np.zeros(0, np.int64)
+    Q, group, weight = _compress(S)
+    pts_all = np.zeros((Q.shape[0], 2))
+    pts_all[group] = xy                       # any member's point stands for its group
+    out: list[np.ndarray] = []
+
+    def leaf(ip, ix, ids):
+        if len(ids) > 2:
+            out.append(ids[csgraph.reverse_cuthill_mckee(_graph(ip, ix, len(ids)),
+                                                         symmetric_mode=True)])
+        else:
+            out.append(ids)
+
+    def split(ip, ix, ids, w, pts):
+        m = len(ids)
+        total = w.sum()
+        if total <= leaf_size or m <= 2:
+            leaf(ip, ix, ids)
+            return
+        best = None
+        search = total > search_weight
+        cuts = ([(axis, q) for axis in (0, 1) for q in quantiles] if search
+                else [(int(np.argmax(np.ptp(pts, axis=0))), 0.5)])
+        for axis, q in cuts:
+            a = pts[:, axis] < np.quantile(pts[:, axis], q)
+            wa = w[a].sum()
+            if wa == 0 or wa == total:
+                continue
+            cover = _min_vertex_cover(ip, ix, a)
+            in_sep = np.zeros(m, bool)
+            in_sep[cover] = True
+            small = min(w[a & ~in_sep].sum(), w[~a & ~in_sep].sum())
+            score = w[cover].sum() / max(small, 1)
+            if best is None or score < best[0]:
+                best = (score, a, in_sep)
+        if best is None:                        # all points coincide
+            leaf(ip, ix, ids)
+            return
+        _, a, in_sep = best
+        for part in (np.flatnonzero(a & ~in_sep), np.flatnonzero(~a & ~in_sep)):
+            if len(part):
+                sip, six = _subgraph(ip, ix, m, part)
+                split(sip, six, ids[part], w[part], pts[part])
+        out.append(ids[np.flatnonzero(in_sep)])
+
+    split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64), np.arange(Q.shape[0]),
+          weight.astype(np.float64), pts_all)
+    qorder = np.concatenate(out)
+    rank = np.empty(len(qorder), np.int64)
+    rank[qorder] = np.arange(len(qorder))
+    return np.argsort(rank[group], kind="stable")
+
+
 def _have_pymetis() -> bool:
     try:
         import pymetis  # noqa: F401
@@ -361,15 +477,17 @@ def _metis_ordering(S: sp.csr_matrix) -> np.ndarray:
 
 
 #: Symmetric fill-reducing orderings :func:`fill_reducing_ordering` computes.
-SYMMETRIC_ORDERINGS = ("auto", "metis", "nd", "rcm", "natural")
+SYMMETRIC_ORDERINGS = ("auto", "metis", "geometric", "nd", "rcm", "natural")
 
 
-def fill_reducing_ordering(A, method: str = "auto", **nd_opts) -> tuple[np.ndarray, str]:
+def fill_reducing_ordering(A, method: str = "auto", xy=None, **nd_opts) -> tuple[np.ndarray, str]:
     """A symmetric fill-reducing permutation of ``A`` and the name of the method used.
 
-    ``method``: ``"auto"`` (METIS if pymetis is importable, else ``"nd"``), ``"metis"``,
-    ``"nd"`` (:func:`nested_dissection`), ``"rcm"`` (reverse Cuthill-McKee) or
-    ``"natural"``.  The structure used is that of ``A + A^T`` without the diagonal.
+    ``method``: ``"auto"`` (METIS if pymetis is importable, else ``"geometric"`` when
+    the positions ``xy`` ``(n, 2)`` of the unknowns are given, else ``"nd"``),
+    ``"metis"``, ``"geometric"`` (:func:`geometric_nested_dissection`), ``"nd"``
+    (:func:`nested_dissection`), ``"rcm"`` (reverse Cuthill-McKee) or ``"natural"``.
+    The structure used is that of ``A + A^T`` without the diagonal.
     """
     if method not in SYMMETRIC_ORDERINGS:
         raise LinearSolverError(f"unknown ordering '{method}' "
@@ -377,11 +495,18 @@ def fill_reducing_ordering(A, method: str = "auto", **nd_opts) -> tuple[np.ndarr
     n = A.shape[0]
     if method == "natural":
         return np.arange(n), "natural"
+    has_xy = xy is not None and np.shape(xy) == (n, 2)
     if method == "auto":
-        method = "metis" if _have_pymetis() else "nd"
+        method = "metis" if _have_pymetis() else ("geometric" if has_xy else "nd")
+    if method == "geometric" and not has_xy:
+        raise LinearSolverError("ordering 'geometric' needs the positions of the unknowns "
+                                f"(an ({n}, 2) array; see LinearSolver.set_coordinates)")
     S = symmetric_structure(A)
     if method == "metis":
         return _metis_ordering(S), "metis"
+    if method == "geometric":
+        return geometric_nested_dissection(S, xy, leaf_size=nd_opts.get("leaf_size", 64)), \
+            "geometric"
     if method == "rcm":
         return np.asarray(csgraph.reverse_cuthill_mckee(S, symmetric_mode=True),
                           np.int64), "rcm"
@@ -508,6 +633,13 @@ class LinearSolver:
         self._patterns = _PatternCache(cache_size)
         self.n_orderings = 0
         self.ordering_seconds = 0.0
+        self.coordinates = None
+
+    def set_coordinates(self, xy) -> None:
+        """Positions ``(n, 2)`` of the unknowns of the matrices to come: the geometric
+        ordering uses them for a matrix of that size (an ordering once made for a
+        pattern is kept)."""
+        self.coordinates = None if xy is None else np.asarray(xy, float)
 
     @property
     def cache_hits(self) -> int:
@@ -598,8 +730,10 @@ class SuperLUSolver(LinearSolver):
 
     Options
     -------
-    ordering : ``"auto"`` (default: METIS when pymetis is importable, else ``"nd"``),
-        ``"metis"``, ``"nd"``, ``"rcm"``, ``"natural"`` — a symmetric permutation applied
+    ordering : ``"auto"`` (default: METIS when pymetis is importable, else the geometric
+        nested dissection when :meth:`set_coordinates` gave the unknowns' positions, else
+        ``"nd"``), ``"metis"``, ``"geometric"``, ``"nd"``, ``"rcm"``, ``"natural"`` — a
+        symmetric permutation applied
         as ``P A P^T`` then ``splu(permc_spec="NATURAL", options={"SymmetricMode": True})``;
         or ``"colamd"``: SuperLU's own column ordering with its default options (the
         plain ``splu(A)``), also the fallback after a failed residual check.
@@ -634,7 +768,8 @@ class SuperLUSolver(LinearSolver):
         if self.ordering == "colamd":
             perm, used = np.arange(A.shape[0]), "colamd"
         else:
-            perm, used = fill_reducing_ordering(A, self.ordering, **self.nd_opts)
+            perm, used = fill_reducing_ordering(A, self.ordering, xy=self.coordinates,
+                                                **self.nd_opts)
         maps = _SuperLUMaps(A, np.asarray(perm, np.int64))
         maps.ordering = used
         maps.fallback = self.ordering == "colamd"

@@ -72,6 +72,8 @@ class Stepper:
         self.refactor_every = refactor_every
         self.problem = problem
         self.newton = newton
+        if hasattr(newton.linear, "set_coordinates"):
+            newton.linear.set_coordinates(problem.dof_coordinates())
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
         self.motion = (MeshMotion(problem.mesh, surface_relax, surface_normals, base_spacing,

@@ -269,3 +269,74 @@ def test_pardiso_backend(system):
     K = stokes_mac(16, pinned=False)
     with pytest.raises(LinearSolverError, match="singular"):
         solver.factor(K).solve(np.random.default_rng(0).standard_normal(K.shape[0]))
+
+
+def _grid(m, periodic=False):
+    """The 9-point graph of an m x m grid (P1 on squares) and its points."""
+    i = np.arange(m * m)
+    x, y = i % m, i // m
+    rows, cols = [], []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            if dx == dy == 0:
+                continue
+            xx, yy = x + dx, y + dy
+            if periodic:
+                xx = xx % m
+            ok = (xx >= 0) & (xx < m) & (yy >= 0) & (yy < m)
+            rows.append(i[ok])
+            cols.append((yy * m + xx)[ok])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    S = sp.csr_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m * m, m * m))
+    A = (sp.identity(m * m) * 9.0 - S.astype(float)).tocsr()
+    return A, np.stack([x, y], 1).astype(float)
+
+
+@pytest.mark.parametrize("periodic", [False, True])
+def test_geometric_ordering_reduces_fill_like_a_nested_dissection(periodic):
+    """On a grid (periodic in x or not) the geometric ordering is a permutation whose
+    fill is well below the banded (reverse Cuthill-McKee) ordering's and no worse than
+    the graph-only nested dissection's."""
+    A, xy = _grid(48, periodic)
+    n = A.shape[0]
+    perm = linsolve.geometric_nested_dissection(linsolve.symmetric_structure(A), xy)
+    assert np.array_equal(np.sort(perm), np.arange(n))
+    fills = {}
+    for ordering in ("geometric", "nd", "rcm"):
+        solver = make_solver("superlu", ordering=ordering)
+        solver.set_coordinates(xy)
+        lu = solver.factor(A)
+        b = np.ones(n)
+        assert _rel(A, lu.solve(b), b) < 1e-9
+        fills[ordering] = lu.nnz_factor
+    assert fills["geometric"] < 0.7 * fills["rcm"]
+    assert fills["geometric"] <= 1.05 * fills["nd"]
+
+
+def test_separator_is_a_minimum_vertex_cover():
+    """On a path 0-1-2-3-4-5 cut between 2 and 3, the cover is one vertex; every crossing
+    edge of a random graph has an endpoint in the cover."""
+    S = sp.diags([1, 1], [-1, 1], shape=(6, 6), dtype=np.int8).tocsr()
+    a = np.arange(6) < 3
+    cover = linsolve._min_vertex_cover(S.indptr, S.indices, a)
+    assert cover.size == 1 and cover[0] in (2, 3)
+    rng = np.random.default_rng(3)
+    R = sp.random(80, 80, density=0.06, random_state=4)
+    R = ((R + R.T) != 0).astype(np.int8).tocsr()
+    R.setdiag(0)
+    R.eliminate_zeros()
+    a = rng.random(80) < 0.5
+    cover = set(linsolve._min_vertex_cover(R.indptr, R.indices, a).tolist())
+    u, v = R.nonzero()
+    cross = a[u] & ~a[v]
+    assert all(int(p) in cover or int(q) in cover for p, q in zip(u[cross], v[cross]))
+
+
+def test_auto_ordering_uses_positions_without_pymetis(system, monkeypatch):
+    monkeypatch.setattr(linsolve, "_have_pymetis", lambda: False)
+    A, xy = _grid(20)
+    assert linsolve.fill_reducing_ordering(A, "auto", xy=xy)[1] == "geometric"
+    assert linsolve.fill_reducing_ordering(A, "auto")[1] == "nd"
+    assert linsolve.fill_reducing_ordering(A, "auto", xy=xy[:-1])[1] == "nd"
+    with pytest.raises(LinearSolverError, match="positions"):
+        linsolve.fill_reducing_ordering(A, "geometric")
