@@ -7,6 +7,10 @@ steps) and refactors only when that can help: when the iteration contracts slowe
 ``rho_max`` per iteration, or too slowly to meet the tolerance within the iteration
 budget, and the factorization is older than the last iteration.
 
+Convergence: the update is below ``tol`` (relative to 1 + max |U|), or the error it
+leaves, estimated from the contraction rate rho of the last two updates as
+rho / (1 - rho) |update|, is.
+
 The map may contain more than the Jacobian knows about (on a moving mesh the geometry
 follows the latest iterate, see :mod:`almansi.stepper`); its slow linear modes are
 removed by Anderson acceleration of depth ``anderson`` (0 turns it off):
@@ -100,6 +104,13 @@ class NewtonSolver:
             U += step
             if du <= tol_abs:
                 return stats
+            # The iteration contracts by rho per step, so the error left after this
+            # update is about rho / (1 - rho) du: stop once that meets the tolerance
+            # (saves the solve that would only confirm it).
+            if g_prev is not None and not fresh:
+                rho = du / g_prev
+                if rho < self.rho_max and rho / (1.0 - rho) * du <= tol_abs:
+                    return stats
             need_factor = not self.reuse
             if g_prev is not None and not need_factor and not fresh \
                     and stats.factorizations < self.max_refactor:

@@ -25,13 +25,13 @@ from single_runs import make_case  # noqa: E402
 from almansi import linsolve  # noqa: E402
 from almansi.simulation import Simulation  # noqa: E402
 
-def gmres_ilu(A, b, tol=1e-8):
+def gmres_ilu(A, b, tol=1e-8, restarts=50):
     """The paper's choice: ILU (drop 1e-5, fill 20) + restarted GMRES; seconds, iterations."""
     t = time.perf_counter()
     ilu = spla.spilu(A.tocsc(), drop_tol=1e-5, fill_factor=20)
     M = spla.LinearOperator(A.shape, ilu.solve)
     count = [0]
-    x, info = spla.gmres(A, b, M=M, rtol=tol, restart=200, maxiter=50,
+    x, info = spla.gmres(A, b, M=M, rtol=tol, restart=200, maxiter=restarts,
                          callback=lambda r: count.__setitem__(0, count[0] + 1),
                          callback_type="pr_norm")
     sec = time.perf_counter() - t
@@ -43,6 +43,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t-end", type=float, default=12.0)
     ap.add_argument("--nodes", type=int, default=150)
+    ap.add_argument("--gmres-restarts", type=int, default=50,
+                    help="restarts (of 200 iterations) allowed to the GMRES + ILU solve")
     a = ap.parse_args(argv)
     instrument()
     case = make_case(mesh=dict(surface_nodes=a.nodes), time=dict(t_end=a.t_end))
@@ -99,8 +101,9 @@ def main(argv=None):
     lu.solve(R)
     t_solve = time.perf_counter() - ts
     try:
-        t_g, its, info, res = gmres_ilu(A, R)
+        t_g, its, info, res = gmres_ilu(A, R, restarts=a.gmres_restarts)
         print(f"one Newton system: GMRES + ILU(1e-5, fill 20) {t_g:.2f} s ({its} iterations, "
+              f"{'converged' if info == 0 else 'not converged'}, "
               f"info {info}, residual {res:.1e}); almansi LU factor {t_factor:.2f} s, "
               f"back-solve {t_solve * 1e3:.1f} ms")
         per_step_paper = t_g * sim.newton_iterations / n_steps
