@@ -116,7 +116,9 @@ class MeshConfig:
 class TimeConfig:
     """``[time]``: end time, (first) step and time-integration scheme.  With
     ``adaptive`` the step follows a local error estimate held below ``tol`` (relative),
-    within [dt_min, dt_max]."""
+    within [dt_min, dt_max].  With ``steady_tol`` > 0 a run stops before ``t_end`` once
+    every particle's D and inclination have varied by at most ``steady_tol`` (relative)
+    over the last ``steady_window`` time units of output."""
 
     t_end: float = field(default=10.0, metadata=_rule(gt=0.0))
     dt: float = field(default=0.01, metadata=_rule(gt=0.0))
@@ -125,6 +127,8 @@ class TimeConfig:
     tol: float = field(default=1e-3, metadata=_rule(gt=0.0))
     dt_min: float = field(default=1e-6, metadata=_rule(gt=0.0))
     dt_max: float = field(default=0.25, metadata=_rule(gt=0.0))
+    steady_tol: float = field(default=0.0, metadata=_rule(ge=0.0))
+    steady_window: float = field(default=5.0, metadata=_rule(gt=0.0))
 
 
 @dataclass(frozen=True)

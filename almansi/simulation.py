@@ -722,6 +722,37 @@ def _truncate_outputs(rundir, case: Case, t: float, book: RunBook) -> None:
         pvd.write()
 
 
+class SteadyWatch:
+    """Decides when a run has reached its steady state: every particle's D and
+    inclination phi vary by at most ``tol`` (relative; phi relative to 90 degrees) over
+    the last ``window`` time units of output rows (0: never)."""
+
+    def __init__(self, n_particles: int, tol: float, window: float):
+        self.n, self.tol, self.window = n_particles, tol, window
+        self.rows: deque = deque()
+        self.t_first = None
+
+    def update(self, row: dict) -> bool:
+        if self.tol <= 0 or self.n == 0:
+            return False
+        t = row["time"]
+        if self.t_first is None:
+            self.t_first = t
+        self.rows.append((t, [row[f"p{k}_D"] for k in range(self.n)],
+                          [row[f"p{k}_phi"] for k in range(self.n)]))
+        while self.rows and self.rows[0][0] < t - self.window - 1e-9:
+            self.rows.popleft()
+        if t - self.t_first < self.window or len(self.rows) < 3:
+            return False
+        D = np.array([r[1] for r in self.rows])                    # (n_rows, n)
+        phi = np.array([r[2] for r in self.rows])
+        if not (np.isfinite(D).all() and np.isfinite(phi).all()):
+            return False
+        dD = np.ptp(D, axis=0) / np.maximum(np.abs(D).mean(axis=0), 1e-12)
+        dphi = np.ptp(phi, axis=0) / 90.0
+        return bool(max(dD.max(), dphi.max()) <= self.tol)
+
+
 def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
                resumed: bool) -> dict:
     """The time loop of :func:`run` and :func:`resume`: from the state of ``sim`` and the
@@ -737,6 +768,7 @@ def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
     pvd = (PvdCollection.read if resumed else PvdCollection)(rundir.path / "run.pvd")
     progress = Progress(case.time.t_end, quiet=quiet)
     progress.start(sim)
+    steady = SteadyWatch(len(case.particles), case.time.steady_tol, case.time.steady_window)
     last_ck = [_time.perf_counter(), None]      # wall time, and what was saved
 
     def checkpoint(why: str) -> None:
@@ -776,6 +808,12 @@ def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
                     # the event counts as done in one assignment, so that an interrupt
                     # anywhere leaves a book that a resume can continue from
                     book = dataclasses.replace(done, events_done=book.events_done + 1)
+                    if t_ev in outputs and steady.update(sim.last_row):
+                        message = (f"steady state at t = {sim.state.t:.6g}: D and phi within "
+                                   f"{case.time.steady_tol:g} over the last "
+                                   f"{case.time.steady_window:g} time units")
+                        log.info("stopping: %s", message)
+                        break
                     if t_ev in outputs and (ck_every == 0
                                             or _time.perf_counter() - last_ck[0] >= ck_every):
                         checkpoint("output")
@@ -839,6 +877,7 @@ def _write_outputs(rundir, sim: Simulation, book: RunBook, ts, probes, pvd, wall
     bookkeeping (``book`` itself is not changed)."""
     case = sim.case
     row = sim.row(wall0)
+    sim.last_row = row
     ts.append(row)
     _write_shapes(rundir, book.index, sim)
     if probes is not None:
