@@ -275,6 +275,17 @@ def report(_a):
                   f"| max area error | {two['max_area_error']:.2e} | |"]
         if two["message"]:
             lines += ["", f"Message: {two['message']}"]
+        # has the pair settled?  relative x speed over the last 2 time units
+        t = np.array(two["t"])
+        dx = np.array(two["x1"]) - np.array(two["x0"])
+        k = np.flatnonzero(t >= t[-1] - 2.0)[0]
+        speed = (dx[-1] - dx[k]) / (t[-1] - t[k])
+        lines += ["", f"Over the last 2 time units the x separation still changes at "
+                      f"{abs(speed):.3f} per time unit and the centers are "
+                      f"{abs(two['y0'] - 2):.3f} and {abs(two['y1'] - 2):.3f} off the centerline"
+                      f" (so the pair is {'still moving' if abs(speed) > 0.01 else 'settled'}"
+                      f"); the separation at t = {t[-1]:g} depends on where in its last "
+                      f"encounter the run ends."]
         lines += ["", "![two particles](figures/two_particles.png)", ""]
     if single:
         lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single`): D = "
