@@ -24,7 +24,7 @@ import numpy as np
 import triangle as tr
 
 from .gaps import SurfaceDistance, choose_cut, gap_size, surface_targets, wrap_into
-from .mesh import Mesh, build_mesh
+from .mesh import Mesh, build_mesh, signed_areas
 from .resample import resample_polygon, spacing_needs_resample
 
 
@@ -208,3 +208,41 @@ def case_mesh(case) -> Mesh:
     return channel_mesh(c.L, c.H, [ParticleShape(P) for P in pts], far_size=m.far_size,
                         grading=m.grading, wall_size=m.wall_size, x0=x0,
                         gap_elements=m.gap_elements)
+
+
+def perturb_interior(mesh: Mesh, fraction: float, seed: int = 0) -> Mesh:
+    """The same mesh with its interior vertices moved at random, for checking that a
+    result does not depend on the particular triangulation.
+
+    Every vertex that is not on a particle surface, a wall or a periodic side moves to a
+    point drawn uniformly from the disk of radius ``fraction`` times its local element
+    size (the length of its shortest edge) about it (``numpy.random.default_rng(seed)``);
+    the others stay, so the geometry, the periodic pairing and the particle areas are
+    unchanged.
+
+    Raises
+    ------
+    MeshError : a triangle would invert (``fraction`` too large).
+    """
+    v, e = mesh.vertices, mesh.edges
+    n = v.shape[0]
+    length = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    size = np.full(n, np.inf)
+    np.minimum.at(size, e[:, 0], length)
+    np.minimum.at(size, e[:, 1], length)
+    size[~np.isfinite(size)] = 0.0                 # a vertex on no edge (none in a mesh)
+    tol = 1e-9 * max(mesh.L, mesh.H)
+    fixed = ((np.abs(v[:, 1]) < tol) | (np.abs(v[:, 1] - mesh.H) < tol)
+             | (np.abs(v[:, 0] - mesh.x0) < tol) | (np.abs(v[:, 0] - mesh.x0 - mesh.L) < tol))
+    if mesh.surfaces:
+        fixed[np.concatenate(mesh.surfaces)] = True
+    rng = np.random.default_rng(seed)
+    angle = rng.uniform(0.0, 2 * np.pi, n)
+    radius = fraction * size * np.sqrt(rng.uniform(0.0, 1.0, n))
+    shift = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    shift[fixed] = 0.0
+    moved = mesh.with_vertices(v + shift)
+    if np.any(signed_areas(moved) <= 0):
+        raise MeshError(f"moving the interior vertices by {fraction:g} of the element size "
+                        "inverts a triangle")
+    return moved

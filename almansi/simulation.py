@@ -614,9 +614,13 @@ class _DeferredInterrupt:
             signal.signal(signal.SIGINT, self._old)
 
 
-def run(case: Case, rundir, quiet: bool = False) -> dict:
+def run(case: Case, rundir, quiet: bool = False, on_step=None) -> dict:
     """Run a case into ``rundir`` (a :class:`~almansi.rundir.RunDirectory`); return the
     summary.
+
+    ``on_step(sim)``, if given, is called with the :class:`Simulation` after every
+    accepted or rejected step (as by :meth:`Simulation.advance_to`), e.g. to watch a
+    quantity that the outputs do not hold; it must not change the simulation.
 
     Raises :class:`SolverFailure` when the method cannot continue and
     :class:`KeyboardInterrupt` after an interrupt (in both cases after writing the summary
@@ -628,7 +632,8 @@ def run(case: Case, rundir, quiet: bool = False) -> dict:
                  case.source, len(case.particles), case.time.t_end, rundir.path)
         sim = Simulation(case)
         log.info("mesh: %d triangles, %d unknowns", sim.problem.mesh.n_triangles, sim.problem.n)
-        return _time_loop(case, rundir, sim, RunBook(), quiet, resumed=False)
+        return _time_loop(case, rundir, sim, RunBook(), quiet, resumed=False,
+                          observer=on_step)
 
 
 def resume(path, quiet: bool = False) -> dict:
@@ -754,9 +759,10 @@ class SteadyWatch:
 
 
 def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
-               resumed: bool) -> dict:
+               resumed: bool, observer=None) -> dict:
     """The time loop of :func:`run` and :func:`resume`: from the state of ``sim`` and the
-    bookkeeping ``book`` to ``t_end``, writing outputs, checkpoints and the summary."""
+    bookkeeping ``book`` to ``t_end``, writing outputs, checkpoints and the summary;
+    ``observer(sim)`` (optional) is called after every step."""
     from .vtk import PvdCollection
     wall0 = _time.perf_counter() - book.wall_seconds
     events, outputs = output_events(case)
@@ -793,6 +799,8 @@ def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
                 if interrupt.requested:
                     raise KeyboardInterrupt
                 progress.update(s)
+                if observer is not None:
+                    observer(s)
 
             try:
                 if not resumed and fi > 0:
