@@ -446,6 +446,13 @@ def _check_consistency(case: Case) -> None:
         if y + d / 2 >= H:
             raise CaseError(f"{src}: particles[{i}].center: particle crosses the wall y = H = "
                             f"{H!r} (center y = {y!r}, diameter {d!r})")
+        g_min = case.mesh.min_gap * d * (1 - 1e-9)       # a gap of exactly min_gap is fine
+        if min(y - d / 2, H - y - d / 2) < g_min:
+            wall = "y = 0" if y - d / 2 < H - y - d / 2 else f"y = H = {H!r}"
+            raise CaseError(f"{src}: particles[{i}].center: the gap to the wall {wall} is "
+                            f"{min(y - d / 2, H - y - d / 2) / d:.3g} diameters, below "
+                            f"mesh.min_gap = {case.mesh.min_gap:g}, the thinnest gap the mesh "
+                            f"resolves")
         if d >= L:
             raise CaseError(f"{src}: particles[{i}].diameter: must be < channel.L = {L!r} "
                             f"(the particle would touch its periodic image), got {d!r}")
@@ -456,6 +463,13 @@ def _check_consistency(case: Case) -> None:
                 how = " across the periodic boundary" if wrapped else ""
                 raise CaseError(f"{src}: particles[{i}].center: overlaps particles[{j}]{how} "
                                 f"(center distance {dist:.6g} < {(d + q.diameter) / 2:.6g})")
+            gap = dist - (d + q.diameter) / 2
+            if gap < case.mesh.min_gap * min(d, q.diameter) * (1 - 1e-9):
+                how = " across the periodic boundary" if wrapped else ""
+                raise CaseError(f"{src}: particles[{i}].center: the gap to particles[{j}]{how} "
+                                f"is {gap / min(d, q.diameter):.3g} diameters, below "
+                                f"mesh.min_gap = {case.mesh.min_gap:g}, the thinnest gap the "
+                                f"mesh resolves")
 
 
 def periodic_distance(a, b, L: float) -> tuple[float, bool]:

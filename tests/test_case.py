@@ -217,8 +217,10 @@ def test_particles_apart_across_period_are_fine():
     assert len(case.particles) == 2
 
 
-def test_touching_particles_are_allowed():
-    case_from_dict({"particles": [{"center": [4, 4]}, {"center": [5, 4]}]})
+def test_touching_particles_are_refused():
+    """Touching surfaces leave no gap for the mesh: refused at load, not by the mesher."""
+    with pytest.raises(CaseError, match="gap to particles\\[0\\] is 0 diameters"):
+        case_from_dict({"particles": [{"center": [4, 4]}, {"center": [5, 4]}]})
 
 
 def test_overlap_across_periodic_boundary():
@@ -364,3 +366,19 @@ def test_case_is_plain_data():
     a = case_from_dict({}, source="a", base_dir="/x")
     b = case_from_dict({}, source="b", base_dir="/y")
     assert a == b  # where a case came from is not part of its content
+
+
+@pytest.mark.parametrize("centers, match", [
+    ([[7.499, 4.0], [8.501, 4.0]], "gap to particles\\[0\\] is 0.002 diameters"),
+    ([[4.0, 0.505]], "gap to the wall y = 0 is 0.005 diameters"),
+    ([[0.001, 4.0], [14.996, 4.0]], "across the periodic boundary"),
+])
+def test_a_gap_below_min_gap_is_refused_at_load(centers, match):
+    """Particles placed closer (to each other or to a wall) than mesh.min_gap cannot be
+    meshed at the resolution the run promises: refused with the figures."""
+    d = {"flow": {"Re": 0.1, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+         "particles": [{"center": c} for c in centers]}
+    with pytest.raises(CaseError, match=match):
+        case_from_dict(d)
+    d["mesh"] = {"min_gap": 0.001}
+    case_from_dict(d)          # allowed once min_gap is below the gap
