@@ -349,21 +349,20 @@ class Simulation:
         time (Milne's device).  BDF2 against the quadratic through the last three
         levels: the estimate is 2/7 of the difference.  BDF1 (local error
         (dt^2 / 2) u'') against the line through the last two: the difference is
-        (u'' / 2) dt (2 dt + dt_prev), so the estimate is dt / (2 dt + dt_prev) of it."""
+        (u'' / 2) dt (2 dt + dt_prev), so the estimate is dt / (2 dt + dt_prev) of it.
+        With only two levels (the second step of a run, or after a remesh) BDF2 is
+        judged like BDF1, which overstates its error: a safe step until the third level
+        exists.  Sets ``self._err_order``, the order the estimate scales with."""
         scheme = self.case.time.scheme
-        if scheme == "bdf2":
-            if len(self.history) < 3:
-                return None
+        if scheme == "bdf2" and len(self.history) >= 3:
             s = (self.history[-1], self.history[-2], self.history[-3])
             w = self._extrapolation_weights(new.t)
-            factor = 2 / 7
-        elif scheme == "bdf1":
-            if len(self.history) < 2:
-                return None
+            factor, self._err_order = 2 / 7, 2
+        elif scheme in ("bdf1", "bdf2") and len(self.history) >= 2:
             s = (self.history[-1], self.history[-2])
             dt, dt_prev = new.t - s[0].t, s[0].t - s[1].t
             w = ((new.t - s[1].t) / dt_prev, -dt / dt_prev)
-            factor = dt / (2 * dt + dt_prev)
+            factor, self._err_order = dt / (2 * dt + dt_prev), 1
         else:
             return None
         tol = self.case.time.tol
@@ -378,11 +377,6 @@ class Simulation:
             err = max(err, factor * float(np.max(np.abs(new.X[sv] - pred)))
                       / (tol * self._scale_x))
         return err
-
-    @property
-    def _order(self) -> int:
-        """Order of the time scheme: the local error grows as dt^(order + 1)."""
-        return 1 if self.case.time.scheme == "bdf1" else 2
 
     # ------------------------------------------------------------------ stepping
     def advance_to(self, t_target: float, on_step=None) -> None:
@@ -413,7 +407,7 @@ class Simulation:
             return
         err = self._error(new) if tc.adaptive else None
         if err is not None and err > 1.0:
-            self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / (self._order + 1))),
+            self._reject(dt, dt * max(0.2, 0.9 * err ** (-1 / (self._err_order + 1))),
                          f"local error estimate {err:.2f} x tol")
             return
         why = self.stress_check(new)
@@ -433,7 +427,7 @@ class Simulation:
             raise SolverFailure(why)
         self.maybe_remesh()
         if err is not None:
-            grow = 0.9 * max(err, 1e-10) ** (-1 / (self._order + 1))
+            grow = 0.9 * max(err, 1e-10) ** (-1 / (self._err_order + 1))
             # a step shortened to land on an output time does not shrink the next one
             base = max(dt, self.dt) if n_left == 1 else dt
             self.dt = float(np.clip(base * min(2.0, max(0.5, grow)), tc.dt_min, tc.dt_max))
