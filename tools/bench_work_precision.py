@@ -212,6 +212,9 @@ def main(argv=None):
                             print(f"  {nodes} nodes tol {tol:g} {scheme} {solver}: "
                                   f"failed: {r['failed']}", flush=True)
                         data["rows"].append(r)
+                        if a.write:            # kept as it goes: a stopped sweep keeps its rows
+                            DATA.parent.mkdir(parents=True, exist_ok=True)
+                            DATA.write_text(json.dumps(data, indent=1))
     print("\n".join(table(data)))
     if a.write:
         DATA.parent.mkdir(parents=True, exist_ok=True)
