@@ -97,22 +97,58 @@ def pareto(rows: list[dict]) -> set[int]:
     return keep
 
 
+def rows_from_log(path: pathlib.Path, ref_nodes: int, ref_tol: float) -> dict:
+    """Rebuild the stored figures from the printed lines of a run that was stopped
+    before it could write them (the lines give D, error, wall time and steps only)."""
+    import re
+    data = {"command": f"(rows read back from {path.name})", "references": {}, "rows": []}
+    Re = None
+    for line in path.read_text().splitlines():
+        m = re.match(r"Re = (\S+) reference: D = (\S+) \((\d+) s\)", line)
+        if m:
+            Re = float(m.group(1))
+            data["references"][f"{Re:g}"] = dict(D=float(m.group(2)), wall_s=float(m.group(3)),
+                                                 nodes=ref_nodes, tol=ref_tol, scheme="bdf2",
+                                                 triangles=None)
+            continue
+        m = re.match(r"\s+(\d+) nodes tol (\S+) (\S+) (\S+): D = (\S+), error (\S+), "
+                     r"(\S+) s, (\d+) steps", line)
+        if m:
+            data["rows"].append(dict(Re=Re, nodes=int(m.group(1)), tol=float(m.group(2)),
+                                     scheme=m.group(3), solver=m.group(4), D=float(m.group(5)),
+                                     error=float(m.group(6)), wall_s=float(m.group(7)),
+                                     steps=int(m.group(8))))
+            continue
+        m = re.match(r"\s+(\d+) nodes tol (\S+) (\S+) (\S+): failed: (.*)", line)
+        if m:
+            data["rows"].append(dict(Re=Re, nodes=int(m.group(1)), tol=m.group(2),
+                                     scheme=m.group(3), solver=m.group(4), failed=m.group(5)))
+    return data
+
+
+def _f(r, key, fmt):
+    v = r.get(key)
+    return "" if v is None else format(v, fmt)
+
+
 def table(data: dict) -> list[str]:
     lines = []
     for Re, ref in data["references"].items():
         rows = [r for r in data["rows"] if r.get("Re") == float(Re) and "error" in r]
         front = pareto(rows)
+        tri = f"{ref['triangles']} triangles, " if ref.get("triangles") else ""
         lines += [f"**Re = {Re}**: reference D = {ref['D']:.6f} ({ref['nodes']} surface nodes, "
-                  f"{ref['triangles']} triangles, tol {ref['tol']:g}, {ref['scheme']}; "
+                  f"{tri}tol {ref['tol']:g}, {ref['scheme']}; "
                   f"{ref['wall_s']:.0f} s).", "",
                   "| nodes | triangles | tol | scheme | solver | D | error | wall (s) | steps "
                   "| rejected | Newton | factorizations | Pareto |",
                   "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, r in enumerate(rows):
-            lines.append(f"| {r['nodes']} | {r['triangles']} | {r['tol']:g} | {r['scheme']} | "
-                         f"{r['solver']} | {r['D']:.5f} | {r['error']:.1e} | {r['wall_s']:.1f} | "
-                         f"{r['steps']} | {r['rejected']} | {r['newton']} | "
-                         f"{r['factorizations']} | {'yes' if i in front else ''} |")
+            lines.append(f"| {r['nodes']} | {_f(r, 'triangles', 'd')} | {r['tol']:g} | "
+                         f"{r['scheme']} | {r['solver']} | {r['D']:.5f} | {r['error']:.1e} | "
+                         f"{r['wall_s']:.1f} | {r['steps']} | {_f(r, 'rejected', 'd')} | "
+                         f"{_f(r, 'newton', 'd')} | {_f(r, 'factorizations', 'd')} | "
+                         f"{'yes' if i in front else ''} |")
         failed = [r for r in data["rows"] if r.get("Re") == float(Re) and "failed" in r]
         for r in failed:
             lines.append(f"| {r['nodes']} | | {r['tol']} | {r['scheme']} | {r['solver']} | "
@@ -175,6 +211,7 @@ def main(argv=None):
     ap.add_argument("--one", nargs=6, help=argparse.SUPPRESS)
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--report", action="store_true", help="only rewrite the docs from the JSON")
+    ap.add_argument("--from-log", help="rebuild the JSON from the printed log of a stopped run")
     a = ap.parse_args(argv)
     if a.one:
         Re, nodes, tol, scheme, solver, t_end = a.one
@@ -182,6 +219,14 @@ def main(argv=None):
                                  float(t_end))))
         return
     cmd = "python tools/bench_work_precision.py " + " ".join(sys.argv[1:] if argv is None else argv)
+    if a.from_log:
+        data = rows_from_log(pathlib.Path(a.from_log), a.ref_nodes, a.ref_tol)
+        DATA.parent.mkdir(parents=True, exist_ok=True)
+        DATA.write_text(json.dumps(data, indent=1))
+        print("\n".join(table(data)))
+        write_doc(table(data), data["command"])
+        plot(data)
+        return
     if a.report:
         data = json.loads(DATA.read_text())
         write_doc(table(data), data["command"])
