@@ -1,0 +1,72 @@
+"""Fill-reducing orderings on almansi's own Newton matrices: fill and factor time.
+
+One particle (Ca = 0.2, H = 8, L = 16, developed shear flow), the Jacobian of a step at
+t = 0.05, for each ordering SuperLU can use: METIS (when pymetis is installed), the
+geometric nested dissection (the default without pymetis), the graph-only nested
+dissection and reverse Cuthill-McKee.  Prints nnz(L + U), the ordering time, the factor
+time (median of 3) and a back-solve time (median of 5).
+
+    python tools/bench_orderings.py [--nodes 100 150] [--re 0.125]
+"""
+from __future__ import annotations
+
+import argparse
+import pathlib
+import statistics
+import sys
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from single_runs import make_case  # noqa: E402
+from validate_multi import mesh_keys  # noqa: E402
+
+from almansi import linsolve  # noqa: E402
+from almansi.simulation import Simulation  # noqa: E402
+
+
+def jacobian(nodes: int, Re: float):
+    sim = Simulation(make_case(mesh=mesh_keys(nodes), flow={"Re": Re},
+                               channel={"initial_flow": "shear"}))
+    sim.advance_to(0.05)
+    st, prob = sim.state, sim.problem
+    c = sim.stepper.coeffs(sim.dt, st.dt_prev)
+    A, R = prob.assemble(st.U, st.t, c[0], c[1] * st.U + c[2] * st.U_prev, vertices=st.X)
+    return A, R, prob.dof_coordinates()
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", type=int, nargs="+", default=(100, 150))
+    ap.add_argument("--re", type=float, default=0.125)
+    a = ap.parse_args(argv)
+    orderings = (["metis"] if linsolve._have_pymetis() else []) + ["geometric", "nd", "rcm"]
+    for nodes in a.nodes:
+        A, R, xy = jacobian(nodes, a.re)
+        print(f"{nodes} surface nodes, Re = {a.re:g}: {A.shape[0]} unknowns, {A.nnz} nonzeros")
+        for name in orderings:
+            solver = linsolve.make_solver("superlu", ordering=name)
+            solver.set_coordinates(xy)
+            lu = solver.factor(A)                  # computes and caches the ordering
+            t_order = solver.ordering_seconds
+            ft = []
+            for _ in range(3):
+                t = time.perf_counter()
+                lu = solver.factor(A)
+                ft.append(time.perf_counter() - t)
+            st = []
+            for _ in range(5):
+                t = time.perf_counter()
+                lu.solve(R)
+                st.append(time.perf_counter() - t)
+            print(f"  {name:9s} fill {lu.nnz_factor / 1e6:6.1f}M  ordering {t_order:5.2f} s  "
+                  f"factor {statistics.median(ft):5.2f} s  back-solve "
+                  f"{1e3 * statistics.median(st):6.1f} ms", flush=True)
+
+
+if __name__ == "__main__":
+    main()
