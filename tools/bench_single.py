@@ -19,7 +19,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from profiling import TIMERS, instrument  # noqa: E402
+from profiling import TIMERS, instrument, record_step_times  # noqa: E402
 from single_runs import make_case  # noqa: E402
 
 from almansi import linsolve  # noqa: E402
@@ -51,15 +51,8 @@ def main(argv=None):
     t0 = time.perf_counter()
     sim = Simulation(case)
     setup = time.perf_counter() - t0
-    step_times, D, T, wall = [], [], [], []
-    orig = sim.stepper.step
-
-    def step(*args, **kw):
-        t = time.perf_counter()
-        out = orig(*args, **kw)
-        step_times.append(time.perf_counter() - t)
-        return out
-    sim.stepper.step = step
+    D, T, wall = [], [], []
+    step_times = record_step_times(sim)
     run0 = time.perf_counter()
     for t in np.arange(0.1, a.t_end + 1e-9, 0.1):
         sim.advance_to(float(t))

@@ -31,7 +31,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
-from profiling import TIMERS, instrument, instrument_checks, reset  # noqa: E402
+from profiling import TIMERS, instrument, instrument_checks, record_step_times, reset  # noqa: E402
 from single_runs import make_case  # noqa: E402
 from validate_multi import mesh_keys  # noqa: E402
 
@@ -43,15 +43,8 @@ def run_to(Re: float, nodes: int, t_end: float) -> dict:
     reset()
     t0 = time.perf_counter()
     sim = Simulation(case)
-    step_times, T, D, W = [], [], [], []
-    orig = sim.stepper.step
-
-    def step(*a, **k):
-        t = time.perf_counter()
-        out = orig(*a, **k)
-        step_times.append(time.perf_counter() - t)
-        return out
-    sim.stepper.step = step
+    T, D, W = [], [], []
+    step_times = record_step_times(sim)
     for t in np.arange(0.1, t_end + 1e-9, 0.1):
         sim.advance_to(float(t))
         T.append(t)

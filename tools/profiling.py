@@ -81,3 +81,19 @@ def instrument_checks() -> None:
     _timed(Simulation, "gap_check", "gap check")
     _timed(Simulation, "stress_check", "stress check")
     Simulation._checks_timed = True
+
+
+def record_step_times(sim: Simulation) -> list[float]:
+    """Wrap ``sim``'s stepper so that the wall seconds of every step attempt (accepted
+    or rejected) are appended to the returned list."""
+    times: list[float] = []
+    orig = sim.stepper.step
+
+    def step(*a, **k):
+        t = time.perf_counter()
+        try:
+            return orig(*a, **k)
+        finally:
+            times.append(time.perf_counter() - t)
+    sim.stepper.step = step
+    return times
