@@ -179,6 +179,35 @@ class FlowProblem:
         assert xy.shape[0] == self.n
         return xy
 
+    def ordering_hints(self) -> dict:
+        """What the fill-reducing ordering should know of the unknowns, as keyword
+        arguments of :meth:`almansi.linsolve.LinearSolver.set_coordinates`:
+
+        * ``xy`` ``(n, 2)``: :meth:`dof_coordinates`;
+        * ``priority`` ``(n,)``: stress 0, velocity 1, pressure 2.  Inside each block of
+          the nested dissection the stress unknowns are then eliminated first: that
+          fills in the velocity diagonal of a solid's momentum rows (``div tau``) before
+          a velocity is eliminated, and the velocity block before a pressure;
+        * ``groups`` ``(n,)``, only when a solid has no velocity diagonal of its own
+          (Re = 0: no inertia, and the solid has no viscosity): the velocity and the
+          stress unknowns of one node share a label, so that a separator never takes a
+          node's stress without its velocity.  Without it about 1 in 10 solid
+          velocities finds its diagonal still zero when its turn comes, and the
+          threshold pivoting that follows doubles the fill (``tools/bench_orderings.py
+          --re 0``).  With inertia the diagonal is there and the finer merge of
+          identical neighbourhoods orders better.
+        """
+        m = self.mesh
+        nv, n_p = m.n_vel, m.n_p
+        priority = np.concatenate([np.ones(2 * nv, np.int8), np.full(n_p, 2, np.int8)]
+                                  + ([np.zeros(self.stress.n, np.int8)] if self.solid else []))
+        hints = dict(xy=self.dof_coordinates(), priority=priority)
+        if self.solid is not None and self.Re == 0:
+            v = np.arange(nv)
+            hints["groups"] = np.concatenate([v, v, nv + np.arange(n_p),
+                                              np.repeat(m.vel_dof[self.stress.node], 3)])
+        return hints
+
     def dirichlet_values(self, t: float) -> np.ndarray:
         """Values of the Dirichlet rows at time t, ``(n_dirichlet,)``."""
         xy = self.mesh.nodes[self._wall_nodes]

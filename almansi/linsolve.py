@@ -207,6 +207,38 @@ def _compress(S: sp.csr_matrix):
     return Q, group, weight
 
 
+def _quotient(S: sp.csr_matrix, labels):
+    """The quotient graph of ``S`` by the vertex ``labels`` ``(n,)`` (any integers), the
+    group of every vertex and the group sizes (as :func:`_compress` returns them)."""
+    n = S.shape[0]
+    labels = np.asarray(labels)
+    if labels.shape != (n,):
+        raise ValueError(f"groups must have shape ({n},), got {labels.shape}")
+    _, group = np.unique(labels, return_inverse=True)
+    group = np.asarray(group, np.int64).ravel()
+    ng = int(group.max()) + 1 if n else 0
+    G = sp.csr_matrix((np.ones(n), (np.arange(n), group)), shape=(n, ng))
+    Q = (G.T @ S @ G).tocsr()
+    Q.setdiag(0)
+    Q.eliminate_zeros()
+    Q.sort_indices()
+    return Q, group, np.bincount(group, minlength=ng)
+
+
+def _expand(blocks, group, priority=None) -> np.ndarray:
+    """The vertex ordering from the ordered ``blocks`` (leaves and separators, lists of
+    groups): the members of a group in index order, or, with ``priority`` ``(n,)``, the
+    members of each block by increasing priority and then in the blocks' order."""
+    qorder = np.concatenate(blocks)
+    rank = np.empty(len(qorder), np.int64)
+    rank[qorder] = np.arange(len(qorder))
+    if priority is None:
+        return np.argsort(rank[group], kind="stable")
+    block = np.empty(len(qorder), np.int64)
+    block[qorder] = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
+    return np.lexsort((rank[group], np.asarray(priority), block[group]))
+
+
 def _graph(indptr, indices, n) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(len(indices), np.int8), indices, indptr), shape=(n, n))
 
@@ -254,7 +286,7 @@ def _bfs_levels(indptr, indices, n, root):
 
 
 def nested_dissection(S, *, leaf_size: int = 64, balance: float = 0.3,
-                      compress: bool = True) -> np.ndarray:
+                      compress: bool = True, groups=None, priority=None) -> np.ndarray:
     """A nested-dissection fill-reducing ordering using only numpy and scipy.
 
     ``S`` is a symmetric adjacency structure (e.g. :func:`symmetric_structure`).
@@ -263,7 +295,8 @@ def nested_dissection(S, *, leaf_size: int = 64, balance: float = 0.3,
     pseudo-peripheral vertex: among the levels leaving at least ``balance`` of the weight
     on either side the lightest is taken, trimmed to the vertices that actually touch the
     next level.  Both halves are ordered recursively, the separator last; subgraphs of
-    weight at most ``leaf_size`` are ordered by reverse Cuthill-McKee.
+    weight at most ``leaf_size`` are ordered by reverse Cuthill-McKee.  ``groups`` and
+    ``priority`` are as in :func:`geometric_nested_dissection`.
 
     Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th (so the permuted
     matrix is ``A[perm][:, perm]``).
@@ -272,7 +305,9 @@ def nested_dissection(S, *, leaf_size: int = 64, balance: float = 0.3,
     n = S.shape[0]
     if n == 0:
         return np.zeros(0, np.int64)
-    if compress:
+    if groups is not None:
+        Q, group, weight = _quotient(S, groups)
+    elif compress:
         Q, group, weight = _compress(S)
     else:
         Q, group, weight = S, np.arange(n), np.ones(n, np.int64)
@@ -335,10 +370,7 @@ def nested_dissection(S, *, leaf_size: int = 64, balance: float = 0.3,
 
     split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64),
           np.arange(Q.shape[0]), weight.astype(np.float64))
-    qorder = np.concatenate(out)
-    rank = np.empty(len(qorder), np.int64)
-    rank[qorder] = np.arange(len(qorder))
-    return np.argsort(rank[group], kind="stable")
+    return _expand(out, group, priority)
 
 
 def _min_vertex_cover(ip, ix, a):
@@ -378,7 +410,8 @@ def _min_vertex_cover(ip, ix, a):
 
 
 def geometric_nested_dissection(S, xy, *, leaf_size: int = 64,
-                                quantiles=(0.4, 0.5, 0.6), search_weight: int = 4096) -> np.ndarray:
+                                quantiles=(0.4, 0.5, 0.6), search_weight: int = 4096,
+                                groups=None, priority=None) -> np.ndarray:
     """A nested-dissection ordering from the positions of the unknowns.
 
     For finite-element matrices every unknown sits at a point ``xy[i]`` of the mesh,
@@ -392,6 +425,15 @@ def geometric_nested_dissection(S, xy, *, leaf_size: int = 64,
     are merged first; subgraphs of weight at most ``leaf_size`` are ordered by reverse
     Cuthill-McKee.
 
+    ``groups`` ``(n,)``, optional: labels of unknowns that must be eliminated together
+    (the merge then uses these labels instead of identical neighbourhoods).
+    ``priority`` ``(n,)``, optional: inside every leaf and every separator the unknowns
+    are eliminated by increasing priority (ties in the nested-dissection order).  A
+    saddle-point or stress-velocity system needs this: an unknown whose own equation has
+    no diagonal (a pressure; a solid's velocity when nothing but its stress acts on it)
+    must come after the unknowns whose elimination fills that diagonal in, or threshold
+    pivoting leaves the fill-reducing order.
+
     Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
     """
     S = sp.csr_matrix(S)
@@ -401,7 +443,7 @@ def geometric_nested_dissection(S, xy, *, leaf_size: int = 64,
         raise ValueError(f"xy must have shape ({n}, 2), got {xy.shape}")
     if n == 0:
         return np.zeros(0, np.int64)
-    Q, group, weight = _compress(S)
+    Q, group, weight = _compress(S) if groups is None else _quotient(S, groups)
     pts_all = np.zeros((Q.shape[0], 2))
     pts_all[group] = xy                       # any member's point stands for its group
     out: list[np.ndarray] = []
@@ -447,10 +489,7 @@ def geometric_nested_dissection(S, xy, *, leaf_size: int = 64,
 
     split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64), np.arange(Q.shape[0]),
           weight.astype(np.float64), pts_all)
-    qorder = np.concatenate(out)
-    rank = np.empty(len(qorder), np.int64)
-    rank[qorder] = np.arange(len(qorder))
-    return np.argsort(rank[group], kind="stable")
+    return _expand(out, group, priority)
 
 
 def _have_pymetis() -> bool:
@@ -480,14 +519,17 @@ def _metis_ordering(S: sp.csr_matrix) -> np.ndarray:
 SYMMETRIC_ORDERINGS = ("auto", "metis", "geometric", "nd", "rcm", "natural")
 
 
-def fill_reducing_ordering(A, method: str = "auto", xy=None, **nd_opts) -> tuple[np.ndarray, str]:
+def fill_reducing_ordering(A, method: str = "auto", xy=None, groups=None, priority=None,
+                           **nd_opts) -> tuple[np.ndarray, str]:
     """A symmetric fill-reducing permutation of ``A`` and the name of the method used.
 
     ``method``: ``"auto"`` (METIS if pymetis is importable, else ``"geometric"`` when
     the positions ``xy`` ``(n, 2)`` of the unknowns are given, else ``"nd"``),
     ``"metis"``, ``"geometric"`` (:func:`geometric_nested_dissection`), ``"nd"``
     (:func:`nested_dissection`), ``"rcm"`` (reverse Cuthill-McKee) or ``"natural"``.
-    The structure used is that of ``A + A^T`` without the diagonal.
+    The structure used is that of ``A + A^T`` without the diagonal.  ``groups`` and
+    ``priority`` (see :func:`geometric_nested_dissection`) are used by ``"geometric"`` and
+    ``"nd"``.
     """
     if method not in SYMMETRIC_ORDERINGS:
         raise LinearSolverError(f"unknown ordering '{method}' "
@@ -505,12 +547,12 @@ def fill_reducing_ordering(A, method: str = "auto", xy=None, **nd_opts) -> tuple
     if method == "metis":
         return _metis_ordering(S), "metis"
     if method == "geometric":
-        return geometric_nested_dissection(S, xy, leaf_size=nd_opts.get("leaf_size", 64)), \
-            "geometric"
+        return geometric_nested_dissection(S, xy, leaf_size=nd_opts.get("leaf_size", 64),
+                                           groups=groups, priority=priority), "geometric"
     if method == "rcm":
         return np.asarray(csgraph.reverse_cuthill_mckee(S, symmetric_mode=True),
                           np.int64), "rcm"
-    return nested_dissection(S, **nd_opts), "nd"
+    return nested_dissection(S, groups=groups, priority=priority, **nd_opts), "nd"
 
 
 # ---------------------------------------------------------------------------------------
@@ -634,12 +676,17 @@ class LinearSolver:
         self.n_orderings = 0
         self.ordering_seconds = 0.0
         self.coordinates = None
+        self.groups = None
+        self.priority = None
 
-    def set_coordinates(self, xy) -> None:
-        """Positions ``(n, 2)`` of the unknowns of the matrices to come: the geometric
-        ordering uses them for a matrix of that size (an ordering once made for a
-        pattern is kept)."""
+    def set_coordinates(self, xy, *, groups=None, priority=None) -> None:
+        """Positions ``(n, 2)`` of the unknowns of the matrices to come, and optionally
+        their ``groups`` and elimination ``priority`` ``(n,)`` (see
+        :func:`geometric_nested_dissection`): the geometric ordering uses them for a
+        matrix of that size (an ordering once made for a pattern is kept)."""
         self.coordinates = None if xy is None else np.asarray(xy, float)
+        self.groups = None if groups is None else np.asarray(groups)
+        self.priority = None if priority is None else np.asarray(priority)
 
     @property
     def cache_hits(self) -> int:
@@ -768,8 +815,11 @@ class SuperLUSolver(LinearSolver):
         if self.ordering == "colamd":
             perm, used = np.arange(A.shape[0]), "colamd"
         else:
+            n = A.shape[0]
+            hints = {k: v for k, v in (("groups", self.groups), ("priority", self.priority))
+                     if v is not None and v.shape == (n,)}
             perm, used = fill_reducing_ordering(A, self.ordering, xy=self.coordinates,
-                                                **self.nd_opts)
+                                                **hints, **self.nd_opts)
         maps = _SuperLUMaps(A, np.asarray(perm, np.int64))
         maps.ordering = used
         maps.fallback = self.ordering == "colamd"

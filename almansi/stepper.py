@@ -73,7 +73,7 @@ class Stepper:
         self.problem = problem
         self.newton = newton
         if hasattr(newton.linear, "set_coordinates"):
-            newton.linear.set_coordinates(problem.dof_coordinates())
+            newton.linear.set_coordinates(**problem.ordering_hints())
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
         self.motion = (MeshMotion(problem.mesh, surface_relax, surface_normals, base_spacing,

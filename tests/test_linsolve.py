@@ -340,3 +340,79 @@ def test_auto_ordering_uses_positions_without_pymetis(system, monkeypatch):
     assert linsolve.fill_reducing_ordering(A, "auto", xy=xy[:-1])[1] == "nd"
     with pytest.raises(LinearSolverError, match="positions"):
         linsolve.fill_reducing_ordering(A, "geometric")
+
+
+def _stokes_solid_jacobian(Re: float, nodes: int = 48):
+    """The Newton matrix of a lone elastic particle one step into a developed shear
+    flow, and the problem's ordering hints."""
+    import tomllib
+
+    from almansi.case import case_from_dict
+    from almansi.simulation import Simulation
+    from tiny import tiny_case
+
+    d = tomllib.loads(tiny_case(0.02))
+    d["flow"]["Re"] = Re
+    d["mesh"]["surface_nodes"] = nodes
+    d["channel"]["initial_flow"] = "shear"
+    sim = Simulation(case_from_dict(d))
+    sim.advance_to(0.01)
+    st, prob = sim.state, sim.problem
+    c = sim.stepper.coeffs(sim.dt, st.dt_prev)
+    A, _ = prob.assemble(st.U, st.t, c[0], c[1] * st.U + c[2] * st.U_prev, vertices=st.X)
+    return A, prob
+
+
+def _factor_with(A, **hints):
+    solver = make_solver("superlu", ordering="geometric")
+    solver.set_coordinates(**hints)
+    lu = solver.factor(A)
+    off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
+    return lu, off
+
+
+def test_ordering_hints_keep_stokes_solid_pivots_on_the_diagonal():
+    """At Re = 0 a solid velocity's own row has no diagonal (no inertia, no viscosity):
+    the hints (stress before velocity before pressure in every block, a node's velocity
+    and stress kept together) must keep the pivots on the diagonal where the positions
+    alone do not, and cut the fill; with inertia they must not cost fill."""
+    A, prob = _stokes_solid_jacobian(0.0)
+    hints = prob.ordering_hints()
+    assert set(hints) == {"xy", "priority", "groups"}
+    lu_h, off_h = _factor_with(A, **hints)
+    lu_x, off_x = _factor_with(A, xy=hints["xy"])
+    b = np.ones(A.shape[0])
+    assert _rel(A, lu_h.solve(b), b) < 1e-8
+    assert off_h < 0.25 * off_x
+    assert lu_h.nnz_factor < 0.85 * lu_x.nnz_factor
+    A1, prob1 = _stokes_solid_jacobian(0.125)
+    hints1 = prob1.ordering_hints()
+    assert "groups" not in hints1
+    lu_h1, _ = _factor_with(A1, **hints1)
+    lu_x1, _ = _factor_with(A1, xy=hints1["xy"])
+    assert lu_h1.nnz_factor <= 1.05 * lu_x1.nnz_factor
+
+
+def test_priority_orders_each_block_and_groups_stay_together():
+    """With a priority the ordering is still a permutation, each block of the nested
+    dissection lists its unknowns by increasing priority, and the unknowns of a group
+    are eliminated next to each other within their block."""
+    A, xy = _grid(24)
+    n = A.shape[0]
+    S = linsolve.symmetric_structure(A)
+    rng = np.random.default_rng(1)
+    priority = rng.integers(0, 3, n)
+    groups = np.arange(n) // 2                        # pairs of neighbouring points
+    for order in (linsolve.geometric_nested_dissection(S, xy, priority=priority, groups=groups),
+                  nested_dissection(S, priority=priority, groups=groups)):
+        assert np.array_equal(np.sort(order), np.arange(n))
+        pos = np.empty(n, int)
+        pos[order] = np.arange(n)
+        # members of a pair with equal priority are adjacent; otherwise the
+        # lower priority comes first
+        a, b = np.arange(0, n, 2), np.arange(1, n, 2)
+        same = priority[a] == priority[b]
+        assert np.all(np.abs(pos[a] - pos[b])[same] == 1)
+        lo = np.where(priority[a] < priority[b], pos[a], pos[b])[~same]
+        hi = np.where(priority[a] < priority[b], pos[b], pos[a])[~same]
+        assert np.all(lo < hi)

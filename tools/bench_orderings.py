@@ -2,9 +2,12 @@
 
 One particle (Ca = 0.2, H = 8, L = 16, developed shear flow), the Jacobian of a step at
 t = 0.05, for each ordering SuperLU can use: METIS (when pymetis is installed), the
-geometric nested dissection (the default without pymetis), the graph-only nested
-dissection and reverse Cuthill-McKee.  Prints nnz(L + U), the ordering time, the factor
-time (median of 3) and a back-solve time (median of 5).
+geometric nested dissection (the default without pymetis) with the problem's ordering
+hints (``FlowProblem.ordering_hints``: stress before velocity before pressure in every
+block, and at Re = 0 a node's velocity and stress kept together) and without them
+(positions only), the graph-only nested dissection (with the hints) and reverse
+Cuthill-McKee.  Prints nnz(L + U), the ordering time, the factor time (median of 3),
+a back-solve time (median of 5) and the pivots SuperLU took off the diagonal.
 
     python tools/bench_orderings.py [--nodes 100 150] [--re 0.125]
 """
@@ -36,7 +39,7 @@ def jacobian(nodes: int, Re: float):
     st, prob = sim.state, sim.problem
     c = sim.stepper.coeffs(sim.dt, st.dt_prev)
     A, R = prob.assemble(st.U, st.t, c[0], c[1] * st.U + c[2] * st.U_prev, vertices=st.X)
-    return A, R, prob.dof_coordinates()
+    return A, R, prob.ordering_hints()
 
 
 def main(argv=None):
@@ -44,13 +47,17 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, nargs="+", default=(100, 150))
     ap.add_argument("--re", type=float, default=0.125)
     a = ap.parse_args(argv)
-    orderings = (["metis"] if linsolve._have_pymetis() else []) + ["geometric", "nd", "rcm"]
+    orderings = ((["metis"] if linsolve._have_pymetis() else [])
+                 + ["geometric", "geometric, xy only", "nd", "rcm"])
     for nodes in a.nodes:
-        A, R, xy = jacobian(nodes, a.re)
+        A, R, hints = jacobian(nodes, a.re)
         print(f"{nodes} surface nodes, Re = {a.re:g}: {A.shape[0]} unknowns, {A.nnz} nonzeros")
         for name in orderings:
-            solver = linsolve.make_solver("superlu", ordering=name)
-            solver.set_coordinates(xy)
+            solver = linsolve.make_solver("superlu", ordering=name.split(",")[0])
+            if name.endswith("xy only"):
+                solver.set_coordinates(hints["xy"])
+            else:
+                solver.set_coordinates(**hints)
             lu = solver.factor(A)                  # computes and caches the ordering
             t_order = solver.ordering_seconds
             ft = []
@@ -63,9 +70,10 @@ def main(argv=None):
                 t = time.perf_counter()
                 lu.solve(R)
                 st.append(time.perf_counter() - t)
-            print(f"  {name:9s} fill {lu.nnz_factor / 1e6:6.1f}M  ordering {t_order:5.2f} s  "
+            off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
+            print(f"  {name:18s} fill {lu.nnz_factor / 1e6:6.1f}M  ordering {t_order:5.2f} s  "
                   f"factor {statistics.median(ft):5.2f} s  back-solve "
-                  f"{1e3 * statistics.median(st):6.1f} ms", flush=True)
+                  f"{1e3 * statistics.median(st):6.1f} ms  off-diagonal pivots {off}", flush=True)
 
 
 if __name__ == "__main__":

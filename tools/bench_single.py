@@ -87,7 +87,7 @@ def main(argv=None):
     hist = coeffs[1] * st.U + coeffs[2] * st.U_prev
     A, R = prob.assemble(st.U, st.t, coeffs[0], hist, vertices=st.X)
     solver = linsolve.make_solver(case.solver.linear)
-    solver.set_coordinates(prob.dof_coordinates())        # the ordering a run uses
+    solver.set_coordinates(**prob.ordering_hints())        # the ordering a run uses
     tf = time.perf_counter()
     lu = solver.factor(A)
     t_factor = time.perf_counter() - tf
