@@ -24,7 +24,10 @@ final D, phi and area error of each particle, wall seconds) and ``sweep.png`` (D
 against the swept parameter) are written into ``directory``.
 
 The points run on dask.distributed: a :class:`distributed.LocalCluster` with one
-single-threaded worker process per core, or an existing scheduler.  The workers must see
+single-threaded worker process per core, or an existing scheduler.  They are started in
+the order the sweep lists them (``mode = "product"``: the last key varies fastest), so a
+sweep whose points differ much in cost should list the slowest first: the workers then
+finish close together instead of the slowest point running alone at the end.  The workers must see
 the same file system (they write the run directories).  Without dask the points run one
 after another in this process.
 """
@@ -408,8 +411,9 @@ def _run_on_dask(client_factory, todo, done, say) -> None:
         where = "local cluster" if cluster is not None else f"scheduler {client.scheduler.address}"
         say(f"{len(todo)} point(s) on the {where} ({n} worker(s))")
         token = uuid.uuid4().hex[:8]
-        for p in todo:
+        for i, p in enumerate(todo):      # started in the listed order
             futures[client.submit(run_point, p.case, str(p.path), pure=False,
+                                  priority=len(todo) - i,
                                   key=f"almansi-point-{p.index}-{token}")] = p
         for fut in as_completed(list(futures)):
             p = futures[fut]
