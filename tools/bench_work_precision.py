@@ -4,13 +4,14 @@ One particle, Ca = 0.2, H = 8, L = 16, at Re = 0.125 and in the Stokes limit Re 
 over meshes (surface nodes, element sizes scaled with them as in validate_multi) x
 time-step settings (the adaptive control's ``time.tol``) x every registered time scheme
 x every linear solver that is installed.  Each run goes from rest to ``--t-end`` (the
-shape is steady, within 0.05%, from about t = 5); its D is the mean over the last
-2 time units and its wall time is that of the whole run, setup included, in a fresh
+shape carries a weakly damped oscillation of period about 6 time units, so a study of the
+steady D runs to ``--t-end 30`` with ``--window 6``: one period); its D is the mean over
+the last ``--window`` time units and its wall time is that of the whole run, setup included, in a fresh
 process.  The error is |D / D_ref - 1| against a reference run on a finer mesh with a
 tighter step (``--ref-nodes``, ``--ref-tol``, BDF2), stated in the output.
 
     python tools/bench_work_precision.py [--nodes 48 72 100] [--tols 1e-2 3e-3 1e-3]
-                                         [--res 0.125 0] [--write]
+                                         [--res 0.125 0] [--t-end 10] [--window 2] [--write]
 
 ``--write`` stores the rows in docs/data/work_precision.json, draws
 docs/figures/work_precision.png (log error against log wall time, the Pareto front of
@@ -37,7 +38,8 @@ sys.path.insert(0, str(ROOT / "tools"))
 BEGIN, END = "<!-- work-precision:begin -->", "<!-- work-precision:end -->"
 
 
-def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: float) -> dict:
+def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: float,
+            window: float = 2.0) -> dict:
     """Run in this process (called in a fresh one) and return its figures."""
     from single_runs import make_case
     from validate_multi import mesh_keys
@@ -56,10 +58,10 @@ def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: 
         D.append(sim.row(t0)["p0_D"])
     wall = time.perf_counter() - t0
     T, D = np.array(T), np.array(D)
-    last = T >= t_end - 2.0
+    last = T >= t_end - window - 1e-9
     return dict(Re=Re, nodes=nodes, tol=tol, scheme=scheme, solver=solver, t_end=t_end,
-                triangles=int(sim.problem.mesh.n_triangles), D=float(D[last].mean()),
-                D_range_last2=float(np.ptp(D[last])), wall_s=wall, steps=int(sim.state.step),
+                window=window, triangles=int(sim.problem.mesh.n_triangles), D=float(D[last].mean()),
+                D_range_window=float(np.ptp(D[last])), wall_s=wall, steps=int(sim.state.step),
                 rejected=int(sim.rejected), newton=int(sim.newton_iterations),
                 factorizations=int(sim.newton.total_factorizations))
 
@@ -68,7 +70,7 @@ def in_fresh_process(*args) -> dict:
     r = subprocess.run([sys.executable, __file__, "--one", *map(str, args)],
                        capture_output=True, text=True, cwd=ROOT)
     if r.returncode != 0:
-        return dict(zip(("Re", "nodes", "tol", "scheme", "solver", "t_end"), args),
+        return dict(zip(("Re", "nodes", "tol", "scheme", "solver", "t_end", "window"), args),
                     failed=r.stderr.strip().splitlines()[-1] if r.stderr else "failed")
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -137,6 +139,9 @@ def table(data: dict) -> list[str]:
         rows = [r for r in data["rows"] if r.get("Re") == float(Re) and "error" in r]
         front = pareto(rows)
         tri = f"{ref['triangles']} triangles, " if ref.get("triangles") else ""
+        if ref.get("t_end") is not None:
+            t1, w = float(ref["t_end"]), float(ref.get("window", 2.0))
+            tri += f"D the mean over t = {t1 - w:g}-{t1:g}, "
         lines += [f"**Re = {Re}**: reference D = {ref['D']:.6f} ({ref['nodes']} surface nodes, "
                   f"{tri}tol {ref['tol']:g}, {ref['scheme']}; "
                   f"{ref['wall_s']:.0f} s).", "",
@@ -208,15 +213,17 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=10.0)
     ap.add_argument("--ref-nodes", type=int, default=150)
     ap.add_argument("--ref-tol", type=float, default=3e-4)
-    ap.add_argument("--one", nargs=6, help=argparse.SUPPRESS)
+    ap.add_argument("--window", type=float, default=2.0,
+                    help="D is the mean over this last part of the run")
+    ap.add_argument("--one", nargs=7, help=argparse.SUPPRESS)
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--report", action="store_true", help="only rewrite the docs from the JSON")
     ap.add_argument("--from-log", help="rebuild the JSON from the printed log of a stopped run")
     a = ap.parse_args(argv)
     if a.one:
-        Re, nodes, tol, scheme, solver, t_end = a.one
+        Re, nodes, tol, scheme, solver, t_end, window = a.one
         print(json.dumps(one_run(float(Re), int(nodes), float(tol), scheme, solver,
-                                 float(t_end))))
+                                 float(t_end), float(window))))
         return
     cmd = "python tools/bench_work_precision.py " + " ".join(sys.argv[1:] if argv is None else argv)
     if a.from_log:
@@ -238,7 +245,8 @@ def main(argv=None):
     print(f"time schemes {schemes}; linear solvers installed {names}", flush=True)
     data = {"command": cmd.strip(), "references": {}, "rows": []}
     for Re in a.res:
-        ref = in_fresh_process(Re, a.ref_nodes, a.ref_tol, "bdf2", names[0], a.t_end)
+        ref = in_fresh_process(Re, a.ref_nodes, a.ref_tol, "bdf2", names[0], a.t_end,
+                               a.window)
         if "failed" in ref:
             raise SystemExit(f"reference run failed: {ref['failed']}")
         data["references"][f"{Re:g}"] = ref
@@ -247,7 +255,8 @@ def main(argv=None):
             for tol in a.tols:
                 for scheme in schemes:
                     for solver in names:
-                        r = in_fresh_process(Re, nodes, tol, scheme, solver, a.t_end)
+                        r = in_fresh_process(Re, nodes, tol, scheme, solver, a.t_end,
+                                             a.window)
                         if "failed" not in r:
                             r["error"] = abs(r["D"] / ref["D"] - 1.0)
                             print(f"  {nodes} nodes tol {tol:g} {scheme} {solver}: "
