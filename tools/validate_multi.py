@@ -300,13 +300,18 @@ def report(_a):
         lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes, "
                   "starting in the developed shear flow), "
                   "`python tools/validate_multi.py re`:", "",
-                  "| Re | status | t | D | phi (deg) | D range, last 5 | max area error | steps "
-                  "| wall (s) |", "|---|---|---|---|---|---|---|---|---|"]
+                  "| Re | stress trace | status | t | D | phi (deg) | D range, last 5 "
+                  "| max area error | steps | wall (s) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
         for r in re_["rows"]:
-            lines.append(f"| {r['Re']:g} | {r['status']} | {r['final_time']:.4g} | {r['D']:.4f} "
+            lines.append(f"| {r['Re']:g} | {r.get('stress_trace', 'transported')} "
+                         f"| {r['status']} | {r['final_time']:.4g} | {r['D']:.4f} "
                          f"| {r['phi']:.2f} | {r['D_range_last5']:.1e} | "
                          f"{r['max_area_error']:.1e} | {r['steps']} | {r['wall_seconds']:.0f} |")
         for r in re_["rows"]:
+            if r.get("stress_trace", "transported") != "transported":
+                lines += ["", f"Re = {r['Re']:g}: `python tools/validate_multi.py re --res "
+                          f"{r['Re']:g} --stress-trace {r['stress_trace']}`"]
             if r["status"] != "completed":
                 lines += ["", f"Re = {r['Re']:g} ({r.get('stress_trace', 'transported')} "
                           f"trace): {r['message']}"]
