@@ -29,7 +29,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from .registry import (CONSTITUTIVE_LAWS, GEOMETRY_MODES, LINEAR_SOLVERS, STRESS_TRACES,
+from .registry import (CONSTITUTIVE_LAWS, FACTOR_PRECISIONS, GEOMETRY_MODES, LINEAR_SOLVERS,
+                       STRESS_TRACES,
                        SURFACE_NORMALS, TIME_SCHEMES, UnknownName)
 
 #: File name looked for when a case path is a directory.
@@ -155,10 +156,16 @@ class SolverConfig:
     penalty (CIP) of the stress transport (almansi/kernels/stress_jumps.py), ``supg`` that
     of SUPG, ``surface_term`` adds the skew surface term of almansi/kernels/surface.py,
     ``stress_trace`` = ``constrained`` replaces the transport of tau_xx + tau_yy by
-    det B = 1 (almansi/kernels/solid.py)."""
+    det B = 1 (almansi/kernels/solid.py).  ``factor_precision`` is that of the SuperLU
+    factors the modified Newton iteration applies (``single``: float32, half the memory
+    traffic of a back-solve; the residual, and so the converged solution, is always in
+    double precision; a factor too inaccurate for its matrix is redone in double; PARDISO
+    always factors in double)."""
 
     linear: str = field(default="superlu",
                         metadata=_rule(choices=("linear solver", LINEAR_SOLVERS)))
+    factor_precision: str = field(default="single",
+                                  metadata=_rule(choices=("factor precision", FACTOR_PRECISIONS)))
     newton_tol: float = field(default=1e-6, metadata=_rule(gt=0.0))
     newton_max_iter: int = field(default=12, metadata=_rule(ge=1))
     supg: float = field(default=0.0, metadata=_rule(ge=0.0))

@@ -50,7 +50,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 from scipy.sparse import csgraph
 
-from .registry import Registry
+from .registry import FACTOR_PRECISIONS, Registry
 
 __all__ = [
     "LinearSolverError",
@@ -515,6 +515,9 @@ def _metis_ordering(S: sp.csr_matrix) -> np.ndarray:
     return np.asarray(perm, dtype=np.int64)
 
 
+#: Floating-point precisions of the SuperLU factors.
+PRECISIONS = FACTOR_PRECISIONS
+
 #: Symmetric fill-reducing orderings :func:`fill_reducing_ordering` computes.
 SYMMETRIC_ORDERINGS = ("auto", "metis", "geometric", "nd", "rcm", "natural")
 
@@ -601,10 +604,13 @@ class Factorization:
     last_residual, last_backward_error
         Relative residual and normwise backward error of the checked first solve after
         the latest factorization (``None`` until then).
+    precision
+        ``"double"`` or ``"single"``: the floating-point type of the factors.
     """
 
     shape: tuple
     nnz_factor: int
+    precision: str = "double"
 
     def __init__(self):
         self.factor_seconds = 0.0
@@ -769,6 +775,7 @@ class _SuperLUMaps:
         self.p_indices = pp.indices
         self.p_indptr = pp.indptr
         self.fallback = False   # set when the threshold-pivoting check failed
+        self.double = False     # set when a single-precision factorization was not enough
 
 
 @linear_solvers.register("superlu")
@@ -786,6 +793,15 @@ class SuperLUSolver(LinearSolver):
         plain ``splu(A)``), also the fallback after a failed residual check.
     diag_pivot_thresh : threshold of the symmetric-ordering path (default 0.001).
     scale : Ruiz equilibration sweeps before factoring (default 2; 0 disables).
+    precision : ``"double"`` (default) or ``"single"``: the factors are computed and
+        applied in float32 (half the memory traffic of a back-solve; solutions to about
+        1e-5 relative on almansi's matrices).  Meant for a modified Newton iteration,
+        whose double-precision residual corrects the solve's error at the next
+        iteration.  The check of the first solve after a factorization then takes one
+        step of iterative refinement, whose correction measures the relative error of
+        the float32 solve (the solve itself is returned unrefined).  Above
+        ``single_rtol`` (default 1e-3; an ill-conditioned matrix) the matrix is
+        refactored in double precision, and so is every later one of its pattern.
     leaf_size, balance : options of :func:`nested_dissection`.
     check, rtol, btol : residual check of the first solve after each factorization
         (see :func:`_residual_check`); a failure refactors with COLAMD and partial
@@ -796,11 +812,17 @@ class SuperLUSolver(LinearSolver):
     ORDERINGS = SYMMETRIC_ORDERINGS + ("colamd",)
 
     def __init__(self, *, ordering: str = "auto", diag_pivot_thresh: float = 0.001,
-                 scale: int = 2, leaf_size: int = 64, balance: float = 0.3, **common):
+                 scale: int = 2, leaf_size: int = 64, balance: float = 0.3,
+                 precision: str = "double", single_rtol: float = 1e-3, **common):
         super().__init__(**common)
         if ordering not in self.ORDERINGS:
             raise LinearSolverError(f"unknown SuperLU ordering '{ordering}' "
                                     f"(valid: {', '.join(self.ORDERINGS)})")
+        if precision not in PRECISIONS:
+            raise LinearSolverError(f"unknown precision '{precision}' "
+                                    f"(valid: {', '.join(PRECISIONS)})")
+        self.precision = precision
+        self.single_rtol = float(single_rtol)
         self.ordering = ordering
         self.diag_pivot_thresh = float(diag_pivot_thresh)
         self.scale = int(scale)
@@ -858,7 +880,10 @@ class _SuperLUFactorization(Factorization):
         else:
             dr = dc = None
             data = A.data
-        M = sp.csc_matrix((data[m.src], m.p_indices, m.p_indptr), shape=A.shape)
+        single = s.precision == "single" and not m.double
+        M = sp.csc_matrix((data[m.src].astype(np.float32) if single else data[m.src],
+                           m.p_indices, m.p_indptr), shape=A.shape)
+        self.precision = "single" if single else "double"
         if m.fallback:
             kw = dict(permc_spec="COLAMD", diag_pivot_thresh=1.0)
             self.ordering = "colamd"
@@ -869,6 +894,9 @@ class _SuperLUFactorization(Factorization):
         try:
             lu = sla.splu(M, **kw)
         except RuntimeError as exc:
+            if single:          # singular in float32 only, perhaps: try double
+                m.double = True
+                return self._numeric(A)
             raise LinearSolverError(f"SuperLU failed: {exc} (the matrix is singular)") from exc
         self._lu, self._dr, self._dc = lu, dr, dc
         self._nnz_factor = None
@@ -884,7 +912,11 @@ class _SuperLUFactorization(Factorization):
     def _apply(self, b):
         m = self._maps
         rhs = b if self._dr is None else (self._dr * b.T).T
-        y = self._lu.solve(np.ascontiguousarray(rhs[m.perm]))
+        rhs = rhs[m.perm]
+        if self.precision == "single":
+            y = self._lu.solve(np.ascontiguousarray(rhs, dtype=np.float32)).astype(np.float64)
+        else:
+            y = self._lu.solve(np.ascontiguousarray(rhs))
         x = np.empty_like(y)
         x[m.perm] = y
         if self._dc is not None:
@@ -894,8 +926,32 @@ class _SuperLUFactorization(Factorization):
     def _solve(self, b):
         x = self._apply(b)
         if self._pending_check and np.any(b):
-            ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol, self.solver.btol)
+            single = self.precision == "single"
+            if single:
+                # one step of refinement measures the error of the float32 solve:
+                # |d| / |x| is what the modified Newton iteration would see as its
+                # contraction rate with an exact Jacobian.  The solve is returned
+                # unrefined, so that every solve with these factors is the same
+                # function of b (a restored run repeats the original bit for bit).
+                d = self._apply(b - self._A @ x)
+                err = float(np.max(np.abs(d)) / max(float(np.max(np.abs(x))), 1e-300))
+                _, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol, self.solver.btol)
+                ok = bool(np.isfinite(err) and err <= self.solver.single_rtol)
+            else:
+                ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol,
+                                               self.solver.btol)
             self.last_residual, self.last_backward_error = rel, bwd
+            if not ok and single:
+                # single precision is not enough for this matrix: double from now on
+                self._maps.double = True
+                t0 = time.perf_counter()
+                self._numeric(self._A)
+                self.factor_seconds += time.perf_counter() - t0
+                self.n_factor += 1
+                x = self._apply(b)
+                ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol,
+                                               self.solver.btol)
+                self.last_residual, self.last_backward_error = rel, bwd
             if not ok and not self._maps.fallback:
                 # the small pivoting threshold was not safe for this matrix: remember that
                 # for the pattern and refactor with COLAMD and partial pivoting.

@@ -119,7 +119,10 @@ class Simulation:
                                   for p in case.particles)
         self.diameters = np.array([p.diameter for p in case.particles])
         self.problem = build_problem(case) if problem is None else problem
-        self.newton = NewtonSolver(make_solver(case.solver.linear), tol=case.solver.newton_tol,
+        opts = ({"precision": case.solver.factor_precision}
+                if case.solver.linear == "superlu" else {})
+        self.newton = NewtonSolver(make_solver(case.solver.linear, **opts),
+                                   tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self._stepper()
         self.remeshes = 0

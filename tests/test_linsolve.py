@@ -416,3 +416,62 @@ def test_priority_orders_each_block_and_groups_stay_together():
         lo = np.where(priority[a] < priority[b], pos[a], pos[b])[~same]
         hi = np.where(priority[a] < priority[b], pos[b], pos[a])[~same]
         assert np.all(lo < hi)
+
+
+def test_single_precision_factors_solve_to_their_accuracy():
+    """On an almansi Newton matrix single-precision factors are kept and solve to far
+    better than the 1e-3 they must reach."""
+    A, prob = _stokes_solid_jacobian(0.125)
+    b = np.random.default_rng(5).standard_normal(A.shape[0])
+    s1, s2 = make_solver("superlu", precision="single"), make_solver("superlu")
+    for s in (s1, s2):
+        s.set_coordinates(**prob.ordering_hints())
+    lu1, lu2 = s1.factor(A), s2.factor(A)
+    x1, x2 = lu1.solve(b), lu2.solve(b)
+    assert lu1.precision == "single" and lu2.precision == "double"
+    assert 0 < np.max(np.abs(x1 - x2)) <= 1e-4 * np.max(np.abs(x2))
+    assert np.array_equal(lu1.solve(b), x1)        # every solve the same function of b
+
+
+@pytest.mark.parametrize("shift", [1e-10, 1e-6])
+def test_single_precision_falls_back_to_double_when_float32_is_not_enough(shift):
+    """A Neumann Laplacian shifted at one end: singular once rounded to float32 (1e-10),
+    or so ill-conditioned that the float32 solve has no correct digit (1e-6).  Either
+    way the matrix is factored in double and solved accurately."""
+    n = 40
+    A = sp.diags([np.full(n - 1, -1.0), np.full(n, 2.0), np.full(n - 1, -1.0)],
+                 [-1, 0, 1]).tolil()
+    A[0, 0] = 1.0 + shift
+    A[n - 1, n - 1] = 1.0
+    A = A.tocsr()
+    b = np.linspace(-1.0, 1.0, n)
+    solver = make_solver("superlu", precision="single", ordering="natural", scale=0)
+    lu = solver.factor(A)
+    x = lu.solve(b)
+    assert lu.precision == "double"
+    assert _rel(A, x, b) < 1e-6
+    with pytest.raises(LinearSolverError, match="precision"):
+        make_solver("superlu", precision="half")
+
+
+def test_single_precision_newton_reaches_the_same_state():
+    """The modified Newton iteration with single-precision factors converges to the state
+    the double ones give (the residual is double either way): same steps, D to 1e-7."""
+    import tomllib
+
+    from almansi.case import case_from_dict
+    from almansi.simulation import Simulation
+    from tiny import tiny_case
+
+    out = {}
+    for prec in ("single", "double"):
+        d = tomllib.loads(tiny_case(0.3))
+        d["solver"] = {"factor_precision": prec}
+        sim = Simulation(case_from_dict(d))
+        assert sim.newton.linear.precision == prec
+        sim.advance_to(0.3)
+        out[prec] = (sim.state.step, sim.row(0.0)["p0_D"], sim.state.U)
+    assert out["single"][0] == out["double"][0]
+    assert abs(out["single"][1] - out["double"][1]) < 1e-7
+    U1, U2 = out["single"][2], out["double"][2]
+    assert np.max(np.abs(U1 - U2)) < 1e-5 * (1 + np.max(np.abs(U2)))

@@ -6,7 +6,8 @@ within 0.5% of its converged value, and, on one Jacobian of the same run, the pa
 linear-solver choice (GMRES with an incomplete-LU preconditioner, rebuilt every Newton
 iteration) against almansi's reused sparse LU.
 
-    python tools/bench_single.py [--t-end 12] [--nodes 150]
+    python tools/bench_single.py [--t-end 12] [--nodes 150] [--precision single]
+                                 [--gmres-restarts 50]   (0: no GMRES comparison)
 """
 from __future__ import annotations
 
@@ -44,10 +45,14 @@ def main(argv=None):
     ap.add_argument("--t-end", type=float, default=12.0)
     ap.add_argument("--nodes", type=int, default=150)
     ap.add_argument("--gmres-restarts", type=int, default=50,
-                    help="restarts (of 200 iterations) allowed to the GMRES + ILU solve")
+                    help="restarts (of 200 iterations) allowed to the GMRES + ILU solve "
+                         "(0: skip the comparison)")
+    ap.add_argument("--precision", choices=("single", "double"), default=None,
+                    help="solver.factor_precision (default: the case default)")
     a = ap.parse_args(argv)
     instrument()
-    case = make_case(mesh=dict(surface_nodes=a.nodes), time=dict(t_end=a.t_end))
+    case = make_case(mesh=dict(surface_nodes=a.nodes), time=dict(t_end=a.t_end),
+                     **({"solver": {"factor_precision": a.precision}} if a.precision else {}))
     t0 = time.perf_counter()
     sim = Simulation(case)
     setup = time.perf_counter() - t0
@@ -67,7 +72,7 @@ def main(argv=None):
     k = outside[-1] + 1 if outside.size else 0
     n_steps = sim.state.step
     print(f"mesh: {sim.problem.mesh.n_triangles} triangles, {sim.problem.n} unknowns; "
-          f"setup {setup:.2f} s")
+          f"setup {setup:.2f} s; factors in {case.solver.factor_precision} precision")
     print(f"run to t = {a.t_end:g}: {n_steps} steps ({sim.rejected} rejected), "
           f"{total:.1f} s wall, {sim.newton.total_factorizations} factorizations "
           f"({100 * sim.newton.total_factorizations / n_steps:.1f} per 100 steps), "
@@ -81,12 +86,17 @@ def main(argv=None):
               f"(wall {wall[k]:.1f} s after setup) to the end")
     else:
         print(f"D not yet within 0.5% of {D_end:.5f} at the end")
+    print(f"D at t = {T[-1]:g}: {D[-1]:.6f}")
+    if a.gmres_restarts <= 0:
+        return
     # the paper's linear solver on one Jacobian of this run
     prob, st = sim.problem, sim.state
     coeffs = sim.stepper.coeffs(sim.dt, st.dt_prev)
     hist = coeffs[1] * st.U + coeffs[2] * st.U_prev
     A, R = prob.assemble(st.U, st.t, coeffs[0], hist, vertices=st.X)
-    solver = linsolve.make_solver(case.solver.linear)
+    solver = linsolve.make_solver(case.solver.linear,
+                                  **({"precision": case.solver.factor_precision}
+                                     if case.solver.linear == "superlu" else {}))
     solver.set_coordinates(**prob.ordering_hints())        # the ordering a run uses
     tf = time.perf_counter()
     lu = solver.factor(A)
