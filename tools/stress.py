@@ -4,7 +4,7 @@ never with a NaN written as a result.
 
 Each test is a subcommand; it prints PASS or FAIL with its figures and stores them in
 ``docs/data/stress_<name>.json``; ``report`` writes docs/stability.md from whatever is
-stored, ``all`` runs every test and then the report.
+stored (keeping what follows its notes marker), ``all`` runs every test and then the report.
 
     python tools/stress.py ca       [--nodes 64]   # Ca = 0.02 ... 1.0 to t = 30
     python tools/stress.py re       [--nodes 64]   # Re = 50, 100 to t = 30
@@ -797,6 +797,10 @@ def section(rec: dict) -> list[str]:
     return lines + [""]
 
 
+#: docs/stability.md keeps everything from this line on when it is rewritten
+NOTES = "<!-- notes: kept by tools/stress.py report -->"
+
+
 def report(_a=None) -> None:
     recs = [json.loads(f.read_text()) for name in TESTS
             if (f := DATA / f"stress_{name}.json").exists()]
@@ -817,7 +821,10 @@ def report(_a=None) -> None:
         lines += ["No stored results yet.", ""]
     for r in recs:
         lines += section(r)
-    DOC.write_text("\n".join(lines).rstrip("\n") + "\n")
+    # what a person wrote below the notes marker is kept across regenerations
+    old = DOC.read_text() if DOC.exists() else ""
+    notes = old[old.index(NOTES):] if NOTES in old else ""
+    DOC.write_text("\n".join(lines).rstrip("\n") + "\n" + ("\n" + notes if notes else ""))
     print(f"wrote {DOC} ({len(recs)} test(s))")
 
 
