@@ -944,32 +944,30 @@ class _SuperLUFactorization(Factorization):
             if not ok and single:
                 # single precision is not enough for this matrix: double from now on
                 self._maps.double = True
-                t0 = time.perf_counter()
-                self._numeric(self._A)
-                self.factor_seconds += time.perf_counter() - t0
-                self.n_factor += 1
-                x = self._apply(b)
-                ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol,
-                                               self.solver.btol)
-                self.last_residual, self.last_backward_error = rel, bwd
+                x, ok, rel, bwd = self._refactor_and_solve(b)
             if not ok and not self._maps.fallback:
                 # the small pivoting threshold was not safe for this matrix: remember that
                 # for the pattern and refactor with COLAMD and partial pivoting.
                 self._maps.fallback = True
-                t0 = time.perf_counter()
-                self._numeric(self._A)
-                self.factor_seconds += time.perf_counter() - t0
-                self.n_factor += 1
-                x = self._apply(b)
-                ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol,
-                                               self.solver.btol)
-                self.last_residual, self.last_backward_error = rel, bwd
+                x, ok, rel, bwd = self._refactor_and_solve(b)
             if not ok:
                 raise LinearSolverError(
                     f"SuperLU solve inaccurate: relative residual {rel:.2e}, backward "
                     f"error {bwd:.2e} (the matrix is singular or nearly so)")
             self._pending_check = False
         return x
+
+    def _refactor_and_solve(self, b):
+        """Refactor the stored matrix with the pattern's current choices (precision,
+        pivoting) and solve ``b`` again, checked: ``(x, ok, rel, bwd)``."""
+        t0 = time.perf_counter()
+        self._numeric(self._A)
+        self.factor_seconds += time.perf_counter() - t0
+        self.n_factor += 1
+        x = self._apply(b)
+        ok, rel, bwd = _residual_check(self._A, x, b, self.solver.rtol, self.solver.btol)
+        self.last_residual, self.last_backward_error = rel, bwd
+        return x, ok, rel, bwd
 
     def _refactor(self, A):
         if self._pattern.matches(A):
