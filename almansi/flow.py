@@ -200,7 +200,7 @@ class FlowProblem:
         m = self.mesh
         nv, n_p = m.n_vel, m.n_p
         priority = np.concatenate([np.ones(2 * nv, np.int8), np.full(n_p, 2, np.int8)]
-                                  + ([np.zeros(self.stress.n, np.int8)] if self.solid else []))
+                                  + ([np.zeros(self.stress.n, np.int8)] if self.solid is not None else []))
         hints = dict(xy=self.dof_coordinates(), priority=priority)
         if self.solid is not None and self.Re == 0:
             v = np.arange(nv)

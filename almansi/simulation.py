@@ -78,6 +78,14 @@ def wall_speed_at(case: Case, t: float) -> float:
     return 0.0 if (c.stop_time is not None and t > c.stop_time) else c.wall_speed
 
 
+def linear_solver(case: Case):
+    """The linear solver of a case's Newton iteration (``solver.linear``, and for SuperLU
+    ``solver.factor_precision``; PARDISO always factors in double)."""
+    opts = ({"precision": case.solver.factor_precision}
+            if case.solver.linear == "superlu" else {})
+    return make_solver(case.solver.linear, **opts)
+
+
 def build_problem(case: Case, mesh=None) -> FlowProblem:
     """The monolithic problem of a case on ``mesh`` (default: the case's initial mesh)."""
     c = case.channel
@@ -119,10 +127,7 @@ class Simulation:
                                   for p in case.particles)
         self.diameters = np.array([p.diameter for p in case.particles])
         self.problem = build_problem(case) if problem is None else problem
-        opts = ({"precision": case.solver.factor_precision}
-                if case.solver.linear == "superlu" else {})
-        self.newton = NewtonSolver(make_solver(case.solver.linear, **opts),
-                                   tol=case.solver.newton_tol,
+        self.newton = NewtonSolver(linear_solver(case), tol=case.solver.newton_tol,
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self._stepper()
         self.remeshes = 0

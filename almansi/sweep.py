@@ -27,9 +27,9 @@ The points run on dask.distributed: a :class:`distributed.LocalCluster` with one
 single-threaded worker process per core, or an existing scheduler.  They are started in
 the order the sweep lists them (``mode = "product"``: the last key varies fastest), so a
 sweep whose points differ much in cost should list the slowest first: the workers then
-finish close together instead of the slowest point running alone at the end.  The workers must see
-the same file system (they write the run directories).  Without dask the points run one
-after another in this process.
+finish close together instead of the slowest point running alone at the end.  The
+workers must see the same file system (they write the run directories).  Without dask
+the points run one after another in this process.
 """
 from __future__ import annotations
 

@@ -23,8 +23,7 @@ sys.path.insert(0, str(pathlib.Path(__file__).parent))
 from profiling import TIMERS, instrument, record_step_times  # noqa: E402
 from single_runs import make_case  # noqa: E402
 
-from almansi import linsolve  # noqa: E402
-from almansi.simulation import Simulation  # noqa: E402
+from almansi.simulation import Simulation, linear_solver  # noqa: E402
 
 def gmres_ilu(A, b, tol=1e-8, restarts=50):
     """The paper's choice: ILU (drop 1e-5, fill 20) + restarted GMRES; seconds, iterations."""
@@ -94,9 +93,7 @@ def main(argv=None):
     coeffs = sim.stepper.coeffs(sim.dt, st.dt_prev)
     hist = coeffs[1] * st.U + coeffs[2] * st.U_prev
     A, R = prob.assemble(st.U, st.t, coeffs[0], hist, vertices=st.X)
-    solver = linsolve.make_solver(case.solver.linear,
-                                  **({"precision": case.solver.factor_precision}
-                                     if case.solver.linear == "superlu" else {}))
+    solver = linear_solver(case)
     solver.set_coordinates(**prob.ordering_hints())        # the ordering a run uses
     tf = time.perf_counter()
     lu = solver.factor(A)
