@@ -149,6 +149,16 @@ class OutputConfig:
     checkpoint_interval: float = field(default=120.0, metadata=_rule(ge=0.0))
 
 
+#: The default Newton tolerance: ``NEWTON_TOL_FRACTION`` x ``time.tol``, at most
+#: ``NEWTON_TOL_MAX``.  Solving a step's nonlinear system much more accurately than
+#: the step itself buys nothing: at paper resolution 1e-5 (the default at tol 1e-3)
+#: moves D by about 1e-5 against 1e-6 and saves one Newton iteration in three
+#: (tools/bench_newton_tol.py).  The cap keeps the iteration error from joining the
+#: time error at loose tolerances.
+NEWTON_TOL_FRACTION = 0.01
+NEWTON_TOL_MAX = 1e-5
+
+
 @dataclass(frozen=True)
 class SolverConfig:
     """``[solver]``: linear solver, Newton iteration controls and the discretization of
@@ -160,13 +170,16 @@ class SolverConfig:
     factors the modified Newton iteration applies (``single``: float32, half the memory
     traffic of a back-solve; the residual, and so the converged solution, is always in
     double precision; a factor too inaccurate for its matrix is redone in double; PARDISO
-    always factors in double)."""
+    always factors in double).  ``newton_tol`` bounds the Newton update relative to
+    1 + max |U|; unset, it is a hundredth of ``time.tol`` (at most 1e-5), so the error
+    the iteration leaves stays well below the local time error the step control allows
+    (see :meth:`Case.newton_tolerance`)."""
 
     linear: str = field(default="superlu",
                         metadata=_rule(choices=("linear solver", LINEAR_SOLVERS)))
     factor_precision: str = field(default="single",
                                   metadata=_rule(choices=("factor precision", FACTOR_PRECISIONS)))
-    newton_tol: float = field(default=1e-6, metadata=_rule(gt=0.0))
+    newton_tol: float | None = field(default=None, metadata=_rule(gt=0.0))
     newton_max_iter: int = field(default=12, metadata=_rule(ge=1))
     supg: float = field(default=0.0, metadata=_rule(ge=0.0))
     stress_jump_penalty: float = field(default=0.1, metadata=_rule(ge=0.0))
@@ -195,6 +208,14 @@ class Case:
         """Capillary number of particle ``i`` (its own, else ``flow.Ca``)."""
         ca = self.particles[i].Ca
         return self.flow.Ca if ca is None else ca
+
+    def newton_tolerance(self) -> float:
+        """``solver.newton_tol``, else ``NEWTON_TOL_FRACTION`` x ``time.tol`` capped at
+        ``NEWTON_TOL_MAX``."""
+        tol = self.solver.newton_tol
+        if tol is None:
+            return min(NEWTON_TOL_MAX, NEWTON_TOL_FRACTION * self.time.tol)
+        return tol
 
     def output_path(self) -> pathlib.Path:
         """``output.directory`` resolved against the case file's folder."""

@@ -127,7 +127,7 @@ class Simulation:
                                   for p in case.particles)
         self.diameters = np.array([p.diameter for p in case.particles])
         self.problem = build_problem(case) if problem is None else problem
-        self.newton = NewtonSolver(linear_solver(case), tol=case.solver.newton_tol,
+        self.newton = NewtonSolver(linear_solver(case), tol=case.newton_tolerance(),
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self._stepper()
         self.remeshes = 0

@@ -37,11 +37,20 @@ def test_defaults():
     assert (case.output.directory, case.output.interval) == ("run", 0.5)
     assert case.output.checkpoint_interval == 120.0
     assert (case.solver.linear, case.solver.newton_tol,
-            case.solver.newton_max_iter) == ("superlu", 1e-6, 12)
+            case.solver.newton_max_iter) == ("superlu", None, 12)
+    assert case.newton_tolerance() == pytest.approx(1e-5)     # 0.01 x time.tol
     assert (case.time.adaptive, case.time.tol, case.channel.stop_time) == (True, 1e-3, None)
     assert case.flow.law in CONSTITUTIVE_LAWS
     assert case.time.scheme in TIME_SCHEMES
     assert case.solver.linear in LINEAR_SOLVERS
+
+
+def test_newton_tolerance_follows_time_tol_unless_set():
+    """Unset: a hundredth of time.tol, at most 1e-5; set: as given."""
+    assert case_from_dict({"time": {"tol": 1e-4}}).newton_tolerance() == pytest.approx(1e-6)
+    assert case_from_dict({"time": {"tol": 1e-2}}).newton_tolerance() == pytest.approx(1e-5)
+    assert case_from_dict({"time": {"tol": 1e-4},
+                           "solver": {"newton_tol": 1e-8}}).newton_tolerance() == 1e-8
 
 
 def test_particle_defaults_and_ca_fallback():

@@ -84,16 +84,18 @@ def instrument_checks() -> None:
 
 
 def record_step_times(sim: Simulation) -> list[float]:
-    """Wrap ``sim``'s stepper so that the wall seconds of every step attempt (accepted
-    or rejected) are appended to the returned list."""
+    """Wrap ``sim``'s step attempts so that the wall seconds of every attempt (accepted
+    or rejected) are appended to the returned list.  An attempt is all a step costs:
+    the Newton solve with its mesh motion, the error estimate, the stress and gap
+    checks, and the quality check (with the remesh when it asks for one)."""
     times: list[float] = []
-    orig = sim.stepper.step
+    orig = sim._attempt
 
-    def step(*a, **k):
+    def attempt(*a, **k):
         t = time.perf_counter()
         try:
             return orig(*a, **k)
         finally:
             times.append(time.perf_counter() - t)
-    sim.stepper.step = step
+    sim._attempt = attempt
     return times

@@ -15,7 +15,6 @@ PAPER_CASE = dict(
     particles=[dict(center=[8.0, 4.0], diameter=1.0)],
     mesh=dict(surface_nodes=150, far_size=0.25, grading=0.2),
     time=dict(t_end=12.0, dt=0.01, tol=1e-3),
-    solver=dict(newton_tol=1e-6),
 )
 
 

@@ -218,20 +218,39 @@ def _load(name):
     return json.loads(f.read_text()) if f.exists() else None
 
 
+def _separation(two) -> np.ndarray:
+    """The x distance between the two centers, the shorter way round the period L = 8."""
+    dx = np.abs(np.array(two["x1"]) - np.array(two["x0"])) % 8.0
+    return np.minimum(dx, 8.0 - dx)
+
+
+def _at(two, t_at: float) -> dict:
+    """y of both centers, x separation and D of both at the output time nearest t_at."""
+    t = np.array(two["t"])
+    i = int(np.argmin(np.abs(t - t_at)))
+    return dict(t=float(t[i]), y0=two["y0_t"][i], y1=two["y1_t"][i],
+                dx=float(_separation(two)[i]), D0=two["D0_t"][i], D1=two["D1_t"][i])
+
+
 def _figures(two, re_):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     FIGS.mkdir(parents=True, exist_ok=True)
     if two:
-        fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+        fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
         for k in (0, 1):
             ax[0].plot(two["t"], two[f"y{k}_t"], label=f"particle {k}")
             ax[1].plot(two["t"], two[f"x{k}"], label=f"particle {k}")
+        ax[2].plot(two["t"], _separation(two), color="k")
         ax[0].set_ylabel("y")
         ax[0].axhline(2.0, color="0.7", lw=0.8)
         ax[1].set_ylabel("x (unwrapped)")
-        ax[1].set_xlabel("t")
+        ax[2].set_ylabel("x separation")
+        ax[2].axhline(4.0, color="0.7", lw=0.8)
+        ax[2].set_xlabel("t")
+        for axi in ax:
+            axi.axvline(60.0, color="0.7", lw=0.8, ls=":")
         ax[0].legend()
         fig.suptitle(f"Two particles, H = 4, L = 8, Re = 0.1, Ca = 0.25 ({two['nodes']} nodes)")
         fig.tight_layout()
@@ -268,11 +287,20 @@ def report(_a):
                   f"{two['steps']} steps, {two['remeshes']} remeshes "
                   f"({100 * two['remeshes'] / max(two['final_time'], 1e-9):.0f} per 100 time "
                   f"units), {two['rejected']} rejected steps, wall {two['wall_seconds']:.0f} s.",
-                  "", "| quantity | value | target |", "|---|---|---|",
-                  f"| final y of the particles | {two['y0']:.4f}, {two['y1']:.4f} | 2 +/- 0.05 |",
-                  f"| final x separation | {two['x_separation']:.4f} | 4 +/- 0.1 |",
-                  f"| final D | {two['D0']:.4f}, {two['D1']:.4f} | within 2% of one particle's |",
-                  f"| max area error | {two['max_area_error']:.2e} | |"]
+                  ""]
+        ends = [_at(two, 60.0)] if two["final_time"] > 60.5 else []
+        ends.append(_at(two, two["final_time"]))
+        head = " | ".join(f"t = {e['t']:g}" for e in ends)
+        lines += [f"| quantity | {head} | target (at t = 60) |",
+                  "|---|" + "---|" * len(ends) + "---|",
+                  "| y of the particles | " + " | ".join(
+                      f"{e['y0']:.4f}, {e['y1']:.4f}" for e in ends) + " | 2 +/- 0.05 |",
+                  "| x separation | " + " | ".join(
+                      f"{e['dx']:.4f}" for e in ends) + " | 4 +/- 0.1 |",
+                  "| D | " + " | ".join(f"{e['D0']:.4f}, {e['D1']:.4f}" for e in ends)
+                  + " | within 2% of one particle's |",
+                  f"| max area error (whole run) | {two['max_area_error']:.2e} |"
+                  + " |" * len(ends)]
         if two["message"]:
             lines += ["", f"Message: {two['message']}"]
         # has the pair settled?  relative x speed over the last 2 time units
@@ -292,9 +320,11 @@ def report(_a):
                   f"{single['D']:.4f}, phi = {single['phi']:.2f} deg "
                   f"(status {single['status']})."]
         if two:
-            lines += [f"Relative difference of the two-particle D: "
-                      f"{abs(two['D0'] / single['D'] - 1):.2%}, "
-                      f"{abs(two['D1'] / single['D'] - 1):.2%}."]
+            ends = ([_at(two, 60.0)] if two["final_time"] > 60.5 else []) \
+                + [_at(two, two["final_time"])]
+            lines += ["Relative difference of the two-particle D: " + "; ".join(
+                f"{abs(e['D0'] / single['D'] - 1):.2%} and {abs(e['D1'] / single['D'] - 1):.2%}"
+                f" at t = {e['t']:g}" for e in ends) + "."]
         lines += [""]
     if re_:
         lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes, "

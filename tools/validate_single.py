@@ -124,7 +124,8 @@ def main(argv=None):
         t1, rec, wv = f_t1.result(), f_rec.result(), f_w.result()
     out = [f"# Validation: one elastic particle in shear{' (quick, 64 nodes)' if q else ''}",
            "", "Produced by `python tools/validate_single.py --write` (H = 8, L = 16, "
-           "d = 1, adaptive BDF2, tol 1e-3 unless stated). Steady values are the mean over "
+           f"d = 1, adaptive BDF2, tol 1e-3 unless stated, Newton tol "
+           f"{make_case().newton_tolerance():g}). Steady values are the mean over "
            "the last 4 time units; +- is half the peak-to-peak there.", "",
            "## Ca = 0.2: convergence in mesh and time step", "",
            "| Re | surface nodes | tol | D | phi (deg) | max area error | max u.n / mean u.t | steps | wall (s) |",
