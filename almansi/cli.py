@@ -49,6 +49,7 @@ RESUME_EXAMPLE = """\
 examples:
   python -m almansi resume cases/quickstart/run
   python -m almansi resume runs/re0.5 --quiet
+  python -m almansi resume runs/re0.5 --t-end 60         # extend a finished run to t = 60
 """
 
 PLOT_EXAMPLE = """\
@@ -114,8 +115,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("resume", help="continue a stopped run in its run directory",
                        epilog=RESUME_EXAMPLE, formatter_class=fmt,
                        description="Continue a run that stopped (interrupted or failed) from "
-                                   "the state it saved, in the same run directory.")
+                                   "the state it saved, in the same run directory; with "
+                                   "--t-end, extend a run to a later end time.")
     p.add_argument("rundir", metavar="RUNDIR", help="the run directory")
+    p.add_argument("--t-end", type=float, default=None, metavar="T",
+                   help="a new end time: extend the run (also a completed one) to T")
     p.add_argument("--quiet", action="store_true", help="no progress output")
 
     p = sub.add_parser("plot", help="redraw the plots of a run directory",
@@ -234,7 +238,8 @@ def cmd_resume(args) -> int:
         from . import simulation
     except ImportError as exc:
         return _fail(f"the solver cannot be loaded: {exc}", 1)
-    status = _solve(lambda: simulation.resume(path, quiet=args.quiet), path)
+    status = _solve(lambda: simulation.resume(path, quiet=args.quiet, t_end=args.t_end),
+                    path)
     if status == 0:
         print(f"almansi: run directory {path}")
     return status

@@ -638,7 +638,7 @@ def run(case: Case, rundir, quiet: bool = False, on_step=None) -> dict:
                           observer=on_step)
 
 
-def resume(path, quiet: bool = False) -> dict:
+def resume(path, quiet: bool = False, t_end: float | None = None) -> dict:
     """Continue the run in directory ``path`` from its ``checkpoint.npz`` to ``t_end``.
 
     The outputs written after the checkpoint (rows of ``timeseries.csv`` and
@@ -652,6 +652,11 @@ def resume(path, quiet: bool = False) -> dict:
         A run directory holding ``case.resolved.toml`` and ``checkpoint.npz``.
     quiet : bool, optional
         No progress output.
+    t_end : float, optional
+        A new end time (after the checkpoint's time): extends a run, also one that
+        completed, which keeps the checkpoint of its end.  ``case.resolved.toml`` is
+        rewritten with it; the continued run writes what a run to the new ``t_end``
+        would have written after the checkpoint.
 
     Returns
     -------
@@ -661,8 +666,8 @@ def resume(path, quiet: bool = False) -> dict:
     Raises
     ------
     CaseError
-        If ``path`` is not a run directory with a usable checkpoint (one-line message
-        naming the path).
+        If ``path`` is not a run directory with a usable checkpoint, or ``t_end`` is not
+        after the checkpoint (one-line message naming the path).
     SolverFailure, KeyboardInterrupt
         As :func:`run`.
     """
@@ -680,6 +685,9 @@ def resume(path, quiet: bool = False) -> dict:
     except (CheckpointError, TypeError) as exc:
         raise CheckpointError(f"{ck}: {exc}") from None
     rundir = RunDirectory(path)
+    if t_end is not None:
+        case, book = _extended(case, book, snap, float(t_end), path)
+        rundir.write_resolved(case)
     with _RunLog(path / RUN_LOG, append=True):
         try:
             sim = restore(case, snap)
@@ -689,6 +697,25 @@ def resume(path, quiet: bool = False) -> dict:
                  __version__, path, sim.state.t, sim.state.step)
         _truncate_outputs(rundir, case, sim.state.t, book)
         return _time_loop(case, rundir, sim, book, quiet, resumed=True)
+
+
+def _extended(case: Case, book: RunBook, snap: dict, t_end: float, path) -> tuple:
+    """``case`` with the end time ``t_end``, and ``book`` with the events of the new
+    event list that the checkpoint at time t has done (those up to t)."""
+    try:
+        index = int(snap["state.index"])
+        t = float(snap["state.t" if index < 0 else f"history.{index}.t"])
+    except (KeyError, TypeError, ValueError):
+        raise CheckpointError(f"{path / CHECKPOINT}: incomplete checkpoint (no state "
+                              "time)") from None
+    if not (math.isfinite(t_end) and t_end > t * (1 + 1e-12) + 1e-12):
+        raise CaseError(f"{path}: cannot extend the run to t_end = {t_end:g}: its checkpoint "
+                        f"is at t = {t:.6g}")
+    case = dataclasses.replace(case, time=dataclasses.replace(case.time, t_end=t_end))
+    events, _ = output_events(case)
+    done = sum(1 for e in events if e <= t + 1e-12 * max(1.0, t))
+    log.info("end time set to %g", t_end)
+    return case, dataclasses.replace(book, events_done=done)
 
 
 _INDEXED = re.compile(r"(?:shape|fields)_(\d+)\.(?:csv|vtu)$")

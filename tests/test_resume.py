@@ -173,3 +173,30 @@ def test_checkpoint_interval_limits_the_writes(case_file, tmp_path):
     log = (tmp_path / "run" / "run.log").read_text()
     assert log.count("checkpoint (") == 1 and "checkpoint (end) at t = 0.5" in log
     assert os.path.getsize(tmp_path / "run" / "checkpoint.npz") > 1000
+
+
+def test_extending_a_finished_run_matches_the_longer_run(case_file, reference, tmp_path):
+    """A run that completed at t = 3, extended with ``t_end = 6``, is the run to t = 6:
+    the same steps and every output bit for bit.  Its resolved case then says t_end = 6,
+    and an end time that is not after the checkpoint is refused."""
+    out = tmp_path / "run"
+    case = load_case(case_file, overrides=["time.t_end=3.0"])
+    assert run(case, RunDirectory.create(out), quiet=True)["status"] == "completed"
+    with pytest.raises(CaseError, match="cannot extend the run to t_end = 3"):
+        resume(out, quiet=True, t_end=3.0)
+    assert resume(out, quiet=True, t_end=6.0)["status"] == "completed"
+    assert load_case(out / "case.resolved.toml").time.t_end == 6.0
+    worst = compare_with_reference(out, reference)
+    assert worst == {"D": 0.0, "phi": 0.0, "area": 0.0}
+
+
+def test_cli_resume_with_a_new_end_time(case_file, tmp_path):
+    out = tmp_path / "run"
+    run(load_case(case_file, overrides=["time.t_end=0.5"]), RunDirectory.create(out),
+        quiet=True)
+    r = subprocess.run([sys.executable, "-m", "almansi", "resume", str(out), "--t-end", "1.0",
+                        "--quiet"], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "completed" and s["final_time"] == pytest.approx(1.0)
+    assert read_timeseries(out / "timeseries.csv")["time"][-1] == pytest.approx(1.0)

@@ -13,7 +13,8 @@ Each part runs on its own and stores its figures in ``docs/data/multi_<part>.jso
     python tools/validate_multi.py report                  # write the docs
 
 ``--workdir DIR`` keeps the run directories; ``--resume`` continues a stopped run there
-from its checkpoint (wall times are then those of all legs together).
+from its checkpoint, or extends a finished one to a later ``--t-end`` (wall times are
+then those of all legs together).
 """
 from __future__ import annotations
 
@@ -52,7 +53,7 @@ def _run(d: dict, out: pathlib.Path):
     t0 = time.perf_counter()
     try:
         if RESUME and (out / "checkpoint.npz").exists():
-            summary = resume(out, quiet=True)
+            summary = resume(out, quiet=True, t_end=case.time.t_end)   # may extend it
         else:
             summary = run(case, RunDirectory.create(out, force=True), quiet=True)
     except SolverFailure as exc:
