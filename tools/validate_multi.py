@@ -233,6 +233,34 @@ def _at(two, t_at: float) -> dict:
                 dx=float(_separation(two)[i]), D0=two["D0_t"][i], D1=two["D1_t"][i])
 
 
+def _settling(two, half: float = 4.0, band: float = 0.1) -> list[str]:
+    """How the pair approaches half the period: the turning points of the x distance
+    (taken one way round, in (0, 8)) after the last roll-over, which alternate about
+    ``half``, and the time after which the separation stays within ``band`` of it."""
+    t = np.array(two["t"])
+    d = np.mod(np.array(two["x1"]) - np.array(two["x0"]), 8.0)
+    sep = _separation(two)
+    # turning points of d: sign changes of its slope, away from the wrap of d at 0 / 8
+    slope = np.diff(d)
+    turn = np.flatnonzero((slope[:-1] * slope[1:] < 0) & (np.abs(slope[:-1]) < 1.0)
+                          & (np.abs(slope[1:]) < 1.0)) + 1
+    out = [f"Turning points of the x distance (one way round; t: distance): "
+           + ", ".join(f"{t[i]:.1f}: {d[i]:.3f}" for i in turn) + "."]
+    outside = np.flatnonzero(np.abs(sep - half) > band)
+    if outside.size == 0:
+        out.append(f"The separation stays within {band:g} of {half:g} throughout.")
+    elif outside[-1] + 1 < len(t):
+        out.append(f"The separation is within {band:g} of {half:g} from t = "
+                   f"{t[outside[-1] + 1]:.2f} to the end (t = {t[-1]:g}).")
+    else:
+        k = np.flatnonzero(t >= t[-1] - 2.0)[0]
+        speed = (d[-1] - d[k]) / (t[-1] - t[k])
+        out.append(f"At the end (t = {t[-1]:g}) the separation is {sep[-1]:.3f}, not yet "
+                   f"within {band:g} of {half:g}; it changes at {abs(speed):.3f} per time "
+                   "unit.")
+    return out
+
+
 def _figures(two, re_):
     import matplotlib
     matplotlib.use("Agg")
@@ -304,17 +332,7 @@ def report(_a):
                   + " |" * len(ends)]
         if two["message"]:
             lines += ["", f"Message: {two['message']}"]
-        # has the pair settled?  relative x speed over the last 2 time units
-        t = np.array(two["t"])
-        dx = np.array(two["x1"]) - np.array(two["x0"])
-        k = np.flatnonzero(t >= t[-1] - 2.0)[0]
-        speed = (dx[-1] - dx[k]) / (t[-1] - t[k])
-        lines += ["", f"Over the last 2 time units the x separation still changes at "
-                      f"{abs(speed):.3f} per time unit and the centers are "
-                      f"{abs(two['y0'] - 2):.3f} and {abs(two['y1'] - 2):.3f} off the centerline"
-                      f" (so the pair is {'still moving' if abs(speed) > 0.01 else 'settled'}"
-                      f"); the separation at t = {t[-1]:g} depends on where in its last "
-                      f"encounter the run ends."]
+        lines += [""] + _settling(two)
         lines += ["", "![two particles](figures/two_particles.png)", ""]
     if single:
         lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single`): D = "
