@@ -83,8 +83,13 @@ def part_two(a):
     L = 8.0
     dx = abs(p[0]["x"] - p[1]["x"]) % L
     dx = min(dx, L - dx)
-    _save("two", dict(nodes=a.nodes, tol=a.tol, status=summary["status"], message=summary["message"],
+    t = ts["time"]
+    at60 = np.flatnonzero(np.abs(t - 60.0) < 1e-9)
+    _save(a.save_as, dict(nodes=a.nodes, tol=a.tol,
+                      newton_tol=case_from_dict(d).newton_tolerance(), status=summary["status"],
+                      message=summary["message"],
                       final_time=summary["final_time"], wall_seconds=wall,
+                      wall_to_60=float(ts["wall_seconds"][at60[0]]) if at60.size else None,
                       steps=summary["steps"], remeshes=summary["remeshes"],
                       rejected=summary["rejected_steps"],
                       y0=p[0]["y"], y1=p[1]["y"], x_separation=dx, D0=p[0]["D"], D1=p[1]["D"],
@@ -244,8 +249,12 @@ def _settling(two, half: float = 4.0, band: float = 0.1) -> list[str]:
     slope = np.diff(d)
     turn = np.flatnonzero((slope[:-1] * slope[1:] < 0) & (np.abs(slope[:-1]) < 1.0)
                           & (np.abs(slope[1:]) < 1.0)) + 1
+    kept = []
+    for i in turn:              # a wiggle of less than 0.02 is not a turn of the encounter
+        if not kept or abs(d[i] - d[kept[-1]]) >= 0.02:
+            kept.append(i)
     out = [f"Turning points of the x distance (one way round; t: distance): "
-           + ", ".join(f"{t[i]:.1f}: {d[i]:.3f}" for i in turn) + "."]
+           + ", ".join(f"{t[i]:.1f}: {d[i]:.3f}" for i in kept) + "."]
     outside = np.flatnonzero(np.abs(sep - half) > band)
     if outside.size == 0:
         out.append(f"The separation stays within {band:g} of {half:g} throughout.")
@@ -261,30 +270,39 @@ def _settling(two, half: float = 4.0, band: float = 0.1) -> list[str]:
     return out
 
 
+def _two_figure(two, filename: str) -> None:
+    """y(t), x(t) and the x separation of a two-particle run, in docs/figures/."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    FIGS.mkdir(parents=True, exist_ok=True)
+    fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for k in (0, 1):
+        ax[0].plot(two["t"], two[f"y{k}_t"], label=f"particle {k}")
+        ax[1].plot(two["t"], two[f"x{k}"], label=f"particle {k}")
+    ax[2].plot(two["t"], _separation(two), color="k")
+    ax[0].set_ylabel("y")
+    ax[0].axhline(2.0, color="0.7", lw=0.8)
+    ax[1].set_ylabel("x (unwrapped)")
+    ax[2].set_ylabel("x separation")
+    ax[2].axhline(4.0, color="0.7", lw=0.8)
+    ax[2].set_xlabel("t")
+    for axi in ax:
+        axi.axvline(60.0, color="0.7", lw=0.8, ls=":")
+    ax[0].legend()
+    fig.suptitle(f"Two particles, H = 4, L = 8, Re = 0.1, Ca = 0.25 ({two['nodes']} nodes)")
+    fig.tight_layout()
+    fig.savefig(FIGS / filename, dpi=120)
+    plt.close(fig)
+
+
 def _figures(two, re_):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     FIGS.mkdir(parents=True, exist_ok=True)
     if two:
-        fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
-        for k in (0, 1):
-            ax[0].plot(two["t"], two[f"y{k}_t"], label=f"particle {k}")
-            ax[1].plot(two["t"], two[f"x{k}"], label=f"particle {k}")
-        ax[2].plot(two["t"], _separation(two), color="k")
-        ax[0].set_ylabel("y")
-        ax[0].axhline(2.0, color="0.7", lw=0.8)
-        ax[1].set_ylabel("x (unwrapped)")
-        ax[2].set_ylabel("x separation")
-        ax[2].axhline(4.0, color="0.7", lw=0.8)
-        ax[2].set_xlabel("t")
-        for axi in ax:
-            axi.axvline(60.0, color="0.7", lw=0.8, ls=":")
-        ax[0].legend()
-        fig.suptitle(f"Two particles, H = 4, L = 8, Re = 0.1, Ca = 0.25 ({two['nodes']} nodes)")
-        fig.tight_layout()
-        fig.savefig(FIGS / "two_particles.png", dpi=120)
-        plt.close(fig)
+        _two_figure(two, "two_particles.png")
     if re_:
         fig, ax = plt.subplots(1, len(re_["shapes"]), figsize=(12, 3.2))
         for axi, (Re, xy) in zip(np.atleast_1d(ax), re_["shapes"].items()):
@@ -305,45 +323,57 @@ def _figures(two, re_):
         plt.close(fig)
 
 
+def _two_section(two, name: str, single) -> list[str]:
+    """The markdown of one stored two-particle run (``name``: its data file's)."""
+    save_as = "" if name == "two" else f" --save-as {name}"
+    lines = [f"**Two particles** (H = 4, L = 8, Re = 0.1, Ca = 0.25, centers (3, 2.5) and "
+             f"(5, 1.5), {two['nodes']} surface nodes each), `python tools/validate_multi.py "
+             f"two --nodes {two['nodes']} --t-end {two['final_time']:g}{save_as}`: status "
+             f"{two['status']} at t = {two['final_time']:.4g}, {two['steps']} steps, "
+             f"{two['remeshes']} remeshes "
+             f"({100 * two['remeshes'] / max(two['final_time'], 1e-9):.0f} per 100 time "
+             f"units), {two['rejected']} rejected steps, time tol {two['tol']:g}"
+             + (f", Newton tol {two['newton_tol']:g}" if two.get("newton_tol") else "")
+             + f", wall {two['wall_seconds']:.0f} s"
+             + (f" ({two['wall_to_60']:.0f} s to t = 60)" if two.get("wall_to_60") else "")
+             + ".", ""]
+    ends = [_at(two, 60.0)] if two["final_time"] > 60.5 else []
+    ends.append(_at(two, two["final_time"]))
+    head = " | ".join(f"t = {e['t']:g}" for e in ends)
+    lines += [f"| quantity | {head} | target (at t = 60) |",
+              "|---|" + "---|" * len(ends) + "---|",
+              "| y of the particles | " + " | ".join(
+                  f"{e['y0']:.4f}, {e['y1']:.4f}" for e in ends) + " | 2 +/- 0.05 |",
+              "| x separation | " + " | ".join(
+                  f"{e['dx']:.4f}" for e in ends) + " | 4 +/- 0.1 |",
+              "| D | " + " | ".join(f"{e['D0']:.4f}, {e['D1']:.4f}" for e in ends)
+              + " | within 2% of one particle's |"]
+    if single:
+        lines.append("| D against one particle's | " + " | ".join(
+            f"{abs(e['D0'] / single['D'] - 1):.2%}, {abs(e['D1'] / single['D'] - 1):.2%}"
+            for e in ends) + " | < 2% |")
+    lines.append(f"| max area error (whole run) | {two['max_area_error']:.2e} |"
+                 + " |" * len(ends))
+    if two["message"]:
+        lines += ["", f"Message: {two['message']}"]
+    figure = "two_particles.png" if name == "two" else f"{name}.png"
+    return lines + [""] + _settling(two) + ["", f"![two particles](figures/{figure})", ""]
+
+
 def report(_a):
-    two, single, re_, six, bench = (_load(n) for n in ("two", "single", "re", "six", "bench"))
+    runs = {n: _load(n) for n in ("two", "two_long", "single", "re", "six", "bench")}
+    two, single, re_, six, bench = (runs[n] for n in ("two", "single", "re", "six", "bench"))
     _figures(two, re_)
+    if runs["two_long"]:
+        _two_figure(runs["two_long"], "two_long.png")
     lines = ["## Many particles (tools/validate_multi.py)", ""]
-    if two:
-        lines += [f"**Two particles** (H = 4, L = 8, Re = 0.1, Ca = 0.25, centers (3, 2.5) and "
-                  f"(5, 1.5), {two['nodes']} surface nodes each), `python tools/validate_multi.py "
-                  f"two`: status {two['status']} at t = {two['final_time']:.4g}, "
-                  f"{two['steps']} steps, {two['remeshes']} remeshes "
-                  f"({100 * two['remeshes'] / max(two['final_time'], 1e-9):.0f} per 100 time "
-                  f"units), {two['rejected']} rejected steps, wall {two['wall_seconds']:.0f} s.",
-                  ""]
-        ends = [_at(two, 60.0)] if two["final_time"] > 60.5 else []
-        ends.append(_at(two, two["final_time"]))
-        head = " | ".join(f"t = {e['t']:g}" for e in ends)
-        lines += [f"| quantity | {head} | target (at t = 60) |",
-                  "|---|" + "---|" * len(ends) + "---|",
-                  "| y of the particles | " + " | ".join(
-                      f"{e['y0']:.4f}, {e['y1']:.4f}" for e in ends) + " | 2 +/- 0.05 |",
-                  "| x separation | " + " | ".join(
-                      f"{e['dx']:.4f}" for e in ends) + " | 4 +/- 0.1 |",
-                  "| D | " + " | ".join(f"{e['D0']:.4f}, {e['D1']:.4f}" for e in ends)
-                  + " | within 2% of one particle's |",
-                  f"| max area error (whole run) | {two['max_area_error']:.2e} |"
-                  + " |" * len(ends)]
-        if two["message"]:
-            lines += ["", f"Message: {two['message']}"]
-        lines += [""] + _settling(two)
-        lines += ["", "![two particles](figures/two_particles.png)", ""]
+    for name in ("two", "two_long"):
+        if runs[name]:
+            lines += _two_section(runs[name], name, single)
     if single:
         lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single`): D = "
                   f"{single['D']:.4f}, phi = {single['phi']:.2f} deg "
                   f"(status {single['status']})."]
-        if two:
-            ends = ([_at(two, 60.0)] if two["final_time"] > 60.5 else []) \
-                + [_at(two, two["final_time"])]
-            lines += ["Relative difference of the two-particle D: " + "; ".join(
-                f"{abs(e['D0'] / single['D'] - 1):.2%} and {abs(e['D1'] / single['D'] - 1):.2%}"
-                f" at t = {e['t']:g}" for e in ends) + "."]
         lines += [""]
     if re_:
         lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes, "
@@ -401,6 +431,9 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, default=150, help="surface nodes per particle")
     ap.add_argument("--t-end", type=float, default=60.0, help="end time of the two-particle run")
     ap.add_argument("--tol", type=float, default=1e-3, help="time.tol of the two-particle run")
+    ap.add_argument("--save-as", default="two", choices=("two", "two_long"),
+                    help="the data file of the two-particle run: docs/data/multi_<name>.json "
+                         "(the report shows both)")
     ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
     ap.add_argument("--stress-trace", default="transported", choices=("transported", "constrained"),
                     help="solver.stress_trace of the Re runs")
