@@ -151,10 +151,11 @@ class OutputConfig:
 
 #: The default Newton tolerance: ``NEWTON_TOL_FRACTION`` x ``time.tol``, at most
 #: ``NEWTON_TOL_MAX``.  Solving a step's nonlinear system much more accurately than
-#: the step itself buys nothing: at paper resolution 1e-5 (the default at tol 1e-3)
-#: moves D by about 1e-5 against 1e-6 and saves one Newton iteration in three
-#: (tools/bench_newton_tol.py).  The cap keeps the iteration error from joining the
-#: time error at loose tolerances.
+#: the step itself buys nothing: at paper resolution, to t = 12, 1e-5 (the default at
+#: tol 1e-3) keeps D(t) within 3e-5 of the 1e-6 run after the start (5e-5 in it),
+#: inside the +-2e-4 that D itself still swings at that mesh, with 2.50 Newton
+#: iterations per step against 3.41 (tools/bench_newton_tol.py).  The cap keeps the
+#: iteration error from joining the time error at loose tolerances.
 NEWTON_TOL_FRACTION = 0.01
 NEWTON_TOL_MAX = 1e-5
 
