@@ -3,7 +3,12 @@
     ||u - u_h||_L2,   |u - u_h|_H1 = ||grad(u - u_h)||_L2   (P2 velocity, vector)
     ||p - p_h - c||_L2 with c the mean of p - p_h (the pressure level is arbitrary)
 
-computed with a degree-6 rule on every triangle.
+computed with a degree-6 rule on every triangle, and the kinetic energy
+
+    E = 1/2 int |u_h|^2 dA = 1/2 sum_T |T| u_T^T M u_T,   M_ij = (1/|T|) int_T phi_i phi_j
+
+with M the P2 mass matrix of a straight-sided triangle over its area (the same on every
+triangle), exact for a P2 field.
 """
 from __future__ import annotations
 
@@ -15,6 +20,7 @@ from .quadrature import triangle_rule
 _B6, _W6 = triangle_rule(6)
 _PHI6 = p2_values(_B6)
 _DPHI6 = p2_dbary(_B6)
+_MASS = np.einsum("q,qi,qj->ij", _W6, _PHI6, _PHI6)                # (6, 6), over the area
 
 
 def _geometry(mesh):
@@ -30,6 +36,16 @@ def _geometry(mesh):
     gl[:, 2, 1] = (x[:, 1] - x[:, 0]) / det
     xq = np.einsum("qk,tkd->tqd", _B6, v)                           # (n_t, n_q, 2)
     return 0.5 * det, gl, xq
+
+
+def kinetic_energy(mesh, vel_nodes) -> float:
+    """1/2 int |u_h|^2 dA of a P2 velocity ``vel_nodes (n_n, 2)``."""
+    v = mesh.vertices[mesh.triangles]                               # (n_t, 3, 2)
+    area = 0.5 * np.abs((v[:, 1, 0] - v[:, 0, 0]) * (v[:, 2, 1] - v[:, 0, 1])
+                        - (v[:, 2, 0] - v[:, 0, 0]) * (v[:, 1, 1] - v[:, 0, 1]))
+    ue = vel_nodes[mesh.cells]                                      # (n_t, 6, 2)
+    per = np.einsum("tic,ij,tjc->t", ue, _MASS, ue, optimize=True)  # (n_t,)
+    return float(0.5 * np.dot(area, per))
 
 
 def velocity_errors(mesh, vel_nodes, exact, exact_grad):

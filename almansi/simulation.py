@@ -50,7 +50,7 @@ from .linsolve import make_solver
 from .mesh import signed_areas
 from .meshgen import case_mesh
 from .newton import NewtonSolver
-from .norms import velocity_errors
+from .norms import kinetic_energy, velocity_errors
 from .probes import probe
 from .progress import Progress
 from .rundir import CHECKPOINT, KNOWN_OUTPUTS, RESOLVED_CASE, RUN_LOG, TIMESERIES, \
@@ -459,9 +459,8 @@ class Simulation:
         st, case = self.state, self.case
         mesh = self.stepper.mesh_at(st)
         vel = self.stepper.nodal_velocity(st.U)
-        zero = lambda x, y: np.zeros(np.shape(x) + (2,))
         zero_g = lambda x, y: np.zeros(np.shape(x) + (2, 2))
-        ke = 0.5 * velocity_errors(mesh, vel, zero, zero_g)[0] ** 2
+        ke = kinetic_energy(mesh, vel)
         info = self.last_info
         row = dict(time=st.t, step=st.step, dt=info.dt if info else 0.0,
                    newton_iterations=info.newton_iterations if info else 0,

@@ -65,3 +65,23 @@ def test_p2_reproduces_quadratics():
     rng = np.random.default_rng(1)
     b = rng.dirichlet([1, 1, 1], size=30)
     assert np.allclose(p2_values(b) @ coeff, f(b[:, 1], b[:, 2]), atol=1e-14)
+
+
+def test_kinetic_energy_is_exact_for_a_quadratic_velocity():
+    """1/2 int |u|^2 over the channel for u = (y^2, x y), which P2 holds exactly:
+    by the mass-matrix route and against the closed form (x in [0, L], y in [0, H],
+    no particle): 1/2 (L H^5 / 5 + L^3 H^3 / 9)."""
+    from almansi.meshgen import channel_mesh
+    from almansi.norms import kinetic_energy, velocity_errors
+    L, H = 4.0, 2.0
+    mesh = channel_mesh(L, H, [], far_size=0.5)
+    x, y = mesh.nodes[:, 0], mesh.nodes[:, 1]
+    vel = np.stack([y ** 2, x * y], axis=1)
+    exact = 0.5 * (L * H ** 5 / 5 + L ** 3 * H ** 3 / 9)
+    assert kinetic_energy(mesh, vel) == pytest.approx(exact, rel=1e-12)
+    zero = lambda x, y: np.zeros(np.shape(x) + (2,))
+    zero_g = lambda x, y: np.zeros(np.shape(x) + (2, 2))
+    rng = np.random.default_rng(0)
+    vel = rng.standard_normal(vel.shape)
+    assert kinetic_energy(mesh, vel) == pytest.approx(
+        0.5 * velocity_errors(mesh, vel, zero, zero_g)[0] ** 2, rel=1e-12)
