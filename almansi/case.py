@@ -633,7 +633,11 @@ def case_to_toml(case: Case) -> str:
             for p in case.particles:
                 blocks.append(_table("[[particles]]", p))
         else:
-            blocks.append(_table(f"[{name}]", getattr(case, name)))
+            block = _table(f"[{name}]", getattr(case, name))
+            if name == "solver" and case.solver.newton_tol is None:
+                block += (f"# newton_tol unset: {case.newton_tolerance():g} "
+                          "(0.01 x time.tol, at most 1e-5)\n")
+            blocks.append(block)
     return "\n".join(blocks)
 
 

@@ -396,13 +396,15 @@ def load_case_text(tmp_path, text):
 def test_resume_calls_simulation_resume(tmp_path, monkeypatch, capsys):
     import almansi.simulation as simulation
     calls = []
-    monkeypatch.setattr(simulation, "resume", lambda path, quiet: calls.append((path, quiet)))
+    monkeypatch.setattr(simulation, "resume",
+                        lambda path, quiet, t_end: calls.append((path, quiet, t_end)))
     d = _run_dir(tmp_path)
     assert main(["resume", str(d), "--quiet"]) == 0
-    assert calls == [(d, True)]
+    assert main(["resume", str(d), "--t-end", "25"]) == 0
+    assert calls == [(d, True, None), (d, False, 25.0)]
     assert str(d) in capsys.readouterr().out
 
-    def fail(path, quiet):
+    def fail(path, quiet, t_end):
         raise simulation.SolverFailure("Newton did not converge")
 
     monkeypatch.setattr(simulation, "resume", fail)
