@@ -692,8 +692,9 @@ def resume(path, quiet: bool = False, t_end: float | None = None) -> dict:
             sim = restore(case, snap)
         except CheckpointError as exc:
             raise CheckpointError(f"{ck}: {exc}") from None
-        log.info("almansi %s: resume of %s from the checkpoint at t = %.6g (step %d)",
-                 __version__, path, sim.state.t, sim.state.step)
+        log.info("almansi %s: resume of %s from the checkpoint at t = %.6g (step %d)%s",
+                 __version__, path, sim.state.t, sim.state.step,
+                 "" if t_end is None else f", extended to t_end = {case.time.t_end:g}")
         _truncate_outputs(rundir, case, sim.state.t, book)
         return _time_loop(case, rundir, sim, book, quiet, resumed=True)
 
@@ -713,7 +714,6 @@ def _extended(case: Case, book: RunBook, snap: dict, t_end: float, path) -> tupl
     case = dataclasses.replace(case, time=dataclasses.replace(case.time, t_end=t_end))
     events, _ = output_events(case)
     done = sum(1 for e in events if e <= t + 1e-12 * max(1.0, t))
-    log.info("end time set to %g", t_end)
     return case, dataclasses.replace(book, events_done=done)
 
 

@@ -186,6 +186,7 @@ def test_extending_a_finished_run_matches_the_longer_run(case_file, reference, t
         resume(out, quiet=True, t_end=3.0)
     assert resume(out, quiet=True, t_end=6.0)["status"] == "completed"
     assert load_case(out / "case.resolved.toml").time.t_end == 6.0
+    assert "extended to t_end = 6" in (out / "run.log").read_text()
     worst = compare_with_reference(out, reference)
     assert worst == {"D": 0.0, "phi": 0.0, "area": 0.0}
 
