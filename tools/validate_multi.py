@@ -108,7 +108,7 @@ def part_single(a):
          "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
     summary, ts, wall = _run(d, pathlib.Path(a.workdir) / "single")
     p = summary["particles"][0]
-    _save("single", dict(nodes=a.nodes, status=summary["status"], D=p["D"], phi=p["phi"],
+    _save(f"single_{a.nodes}", dict(nodes=a.nodes, status=summary["status"], D=p["D"], phi=p["phi"],
                          wall_seconds=wall, D_drift_last10=float(np.ptp(ts["p0_D"][-20:]))))
 
 
@@ -361,19 +361,23 @@ def _two_section(two, name: str, single) -> list[str]:
 
 
 def report(_a):
-    runs = {n: _load(n) for n in ("two", "two_long", "single", "re", "six", "bench")}
-    two, single, re_, six, bench = (runs[n] for n in ("two", "single", "re", "six", "bench"))
+    runs = {n: _load(n) for n in ("two", "two_long", "re", "six", "bench")}
+    two, re_, six, bench = (runs[n] for n in ("two", "re", "six", "bench"))
+    singles = sorted((json.loads(f.read_text()) for f in DATA.glob("multi_single_*.json")),
+                     key=lambda r: r["nodes"])
+    by_nodes = {r["nodes"]: r for r in singles}
     _figures(two, re_)
     if runs["two_long"]:
         _two_figure(runs["two_long"], "two_long.png")
     lines = ["## Many particles (tools/validate_multi.py)", ""]
     for name in ("two", "two_long"):
         if runs[name]:
-            lines += _two_section(runs[name], name, single)
-    if single:
-        lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single`): D = "
-                  f"{single['D']:.4f}, phi = {single['phi']:.2f} deg "
-                  f"(status {single['status']})."]
+            lines += _two_section(runs[name], name, by_nodes.get(runs[name]["nodes"]))
+    for single in singles:
+        lines += [f"One particle at the same Re, Ca and H with L = 4 (`... single --nodes "
+                  f"{single['nodes']}`): D = {single['D']:.4f}, phi = {single['phi']:.2f} deg "
+                  f"(status {single['status']}); the two-particle D of the same resolution "
+                  "is compared with it above."]
         lines += [""]
     if re_:
         lines += [f"**Finite Re** (Ca = 0.2, H = 8, L = 16, {re_['nodes']} surface nodes, "
