@@ -606,7 +606,8 @@ def check_gap(a) -> dict:
     rows = []
     for label, d in cases.items():
         if label not in chosen:
-            kept = [r | {"stored": True} for r in old["rows"] if r["config"] == label]
+            kept = [{"stress_trace": "transported"} | r | {"stored": True}
+                    for r in old["rows"] if r["config"] == label]
             if not kept:
                 raise SystemExit(f"--configs: no stored row of '{label}'")
             rows += kept
@@ -762,7 +763,7 @@ COLUMNS = {
             ("fewest triangles across", "fewest_triangles_across", ""),
             ("gap / element size", "gap_over_element_size", ".2f"),
             ("overlap", "overlap", ""), ("steps", "steps", ""), ("remeshes", "remeshes", ""),
-            ("wall (s)", "wall_seconds", ".0f"), ("ok", "ok", "")],
+            ("wall (s)", "wall_seconds", ".0f"), ("stored", "stored", ""), ("ok", "ok", "")],
     "long": [("status", "status", ""), ("t", "final_time", ".4g"), ("D", "D", ".5f"),
              ("phi (deg)", "phi", ".3f"), ("D drift", "D_drift", ".3%"),
              ("area drift", "area_drift", ".3%"), ("D range (rel.)", "D_range_rel", ".2%"),
