@@ -305,6 +305,8 @@ def short(message: str) -> str:
 def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> dict:
     """The stored figures of one test."""
     command = f"python tools/stress.py {name} --nodes {a.nodes}" + (" --quick" if a.quick else "")
+    if name == "gap" and getattr(a, "configs", None):
+        command += " --configs " + " ".join(a.configs)
     return dict(test=name, command=command, nodes=a.nodes, mesh=mesh_keys(a.nodes),
                 quick=a.quick, almansi_version=__version__,
                 date=datetime.date.today().isoformat(), criterion=criterion,
