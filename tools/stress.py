@@ -857,7 +857,10 @@ def report(_a=None) -> None:
              ""]
     if recs:
         lines += ["| test | command | result |", "|---|---|---|"]
-        lines += [f"| {r['test']} | `{r['command']}` | {'PASS' if r['passed'] else 'FAIL'} |"
+        lines += [f"| {r['test']} | `{r['command']}` | {'PASS' if r['passed'] else 'FAIL'}"
+                  + ("" if r.get("passed_with_default_trace", r["passed"]) == r["passed"]
+                     else " (with the constrained trace where the default fails; "
+                          "the default alone: FAIL)") + " |"
                   for r in recs]
         lines += [""]
     else:
