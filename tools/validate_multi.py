@@ -5,7 +5,8 @@ Each part runs on its own and stores its figures in ``docs/data/multi_<part>.jso
 ``report`` turns whatever is stored into the markdown section of docs/validation.md
 (between the ``multi`` markers) and the figures in docs/figures/.
 
-    python tools/validate_multi.py two     [--nodes 150]   # two particles to t = 60
+    python tools/validate_multi.py two     [--nodes 150] [--t-end 60] [--save-as two_long]
+                                                           # two particles
     python tools/validate_multi.py single  [--nodes 150]   # its one-particle reference
     python tools/validate_multi.py re      [--nodes 150]   # Re = 5, 10, 20, 50
     python tools/validate_multi.py six     [--nodes 150]   # 6 particles, 50 shear times
