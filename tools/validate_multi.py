@@ -394,8 +394,10 @@ def report(_a):
                          f"{r['max_area_error']:.1e} | {r['steps']} | {r['wall_seconds']:.0f} |")
         for r in re_["rows"]:
             if r.get("stress_trace", "transported") != "transported":
+                t_end = ("" if r["status"] != "completed" or abs(r["final_time"] - 30) < 1e-9
+                         else f" --t-end-re {r['final_time']:g}")
                 lines += ["", f"Re = {r['Re']:g}: `python tools/validate_multi.py re --res "
-                          f"{r['Re']:g} --stress-trace {r['stress_trace']}`"]
+                          f"{r['Re']:g} --stress-trace {r['stress_trace']}{t_end}`"]
             if r["status"] != "completed":
                 lines += ["", f"Re = {r['Re']:g} ({r.get('stress_trace', 'transported')} "
                           f"trace): {r['message']}"]
