@@ -107,6 +107,20 @@ def _unpack_state(prefix: str, snap: dict) -> State:
     return State(**fields)
 
 
+def state_time(snap: dict) -> float:
+    """The time of the current state a snapshot holds (without restoring it).
+
+    Raises
+    ------
+    CheckpointError
+        If the snapshot has no current state."""
+    try:
+        index = int(snap["state.index"])
+        return float(snap["state.t" if index < 0 else f"history.{index}.t"])
+    except (KeyError, TypeError, ValueError):
+        raise CheckpointError("incomplete checkpoint (no state time)") from None
+
+
 # ----------------------------------------------------------------------------- snapshot
 
 def snapshot(sim) -> dict[str, np.ndarray]:

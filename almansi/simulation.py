@@ -41,7 +41,7 @@ from . import __version__
 from .atomic import atomic_write_bytes
 from .case import Case, CaseError, load_case
 from .checkpoint import CheckpointError, load as load_checkpoint, pack, restore, \
-    save as save_checkpoint, snapshot, unpack
+    save as save_checkpoint, snapshot, state_time, unpack
 from .constitutive import admissible, law
 from .couette import startup
 from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
@@ -459,7 +459,6 @@ class Simulation:
         st, case = self.state, self.case
         mesh = self.stepper.mesh_at(st)
         vel = self.stepper.nodal_velocity(st.U)
-        zero_g = lambda x, y: np.zeros(np.shape(x) + (2, 2))
         ke = kinetic_energy(mesh, vel)
         info = self.last_info
         row = dict(time=st.t, step=st.step, dt=info.dt if info else 0.0,
@@ -474,6 +473,7 @@ class Simulation:
             else:
                 profile = lambda y: startup(y, st.t, c.H, case.flow.Re, c.wall_speed)
             exact = lambda x, y: np.stack([profile(y), np.zeros_like(y)], axis=-1)
+            zero_g = lambda x, y: np.zeros(np.shape(x) + (2, 2))
             row["couette_error_l2"] = velocity_errors(mesh, vel, exact, zero_g)[0]
         for k, d in enumerate(particle_diagnostics(mesh, vel, self.areas0, self.wraps)):
             row.update({f"p{k}_{key}": v for key, v in d.items()})
@@ -703,11 +703,9 @@ def _extended(case: Case, book: RunBook, snap: dict, t_end: float, path) -> tupl
     """``case`` with the end time ``t_end``, and ``book`` with the events of the new
     event list that the checkpoint at time t has done (those up to t)."""
     try:
-        index = int(snap["state.index"])
-        t = float(snap["state.t" if index < 0 else f"history.{index}.t"])
-    except (KeyError, TypeError, ValueError):
-        raise CheckpointError(f"{path / CHECKPOINT}: incomplete checkpoint (no state "
-                              "time)") from None
+        t = state_time(snap)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{path / CHECKPOINT}: {exc}") from None
     if not (math.isfinite(t_end) and t_end > t * (1 + 1e-12) + 1e-12):
         raise CaseError(f"{path}: cannot extend the run to t_end = {t_end:g}: its checkpoint "
                         f"is at t = {t:.6g}")
