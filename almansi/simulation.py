@@ -6,7 +6,8 @@ implicit ALE step (:mod:`almansi.stepper`).  With ``time.adaptive`` the step siz
 follows a local error estimate: for BDF2 the difference between the solution and the
 quadratic extrapolation of the three previous levels, times 2/7 (the ratio of the BDF2
 error constant to that of the extrapolation), measured on velocity, stress and surface
-positions relative to ``time.tol``.  A step that fails (Newton, mesh inversion, error)
+positions relative to ``time.tol`` (at Re = 0, where the velocity is algebraic: stress
+and surface positions).  A step that fails (Newton, mesh inversion, error)
 is rejected and retried smaller; below ``time.dt_min`` the run stops with
 :class:`SolverFailure`.  Steps are shortened to land exactly on every output time.
 
@@ -318,19 +319,19 @@ class Simulation:
     def _error_slots(self):
         prob = self.problem
         n_flow = 2 * prob.dofs.n_vel
-        # At Re = 0 there is no inertia: the velocity has no time derivative, and the
-        # solid (no viscosity, no inertia) is in elastic equilibrium with the fluid
-        # traction at every instant, so the part of tau that equilibrium fixes is
-        # algebraic as well: a step of any size moves it onto the equilibrium of the new
-        # time, and its step-to-step change does not shrink with dt.  Only the shape is
-        # a true differential state there, so only the surface positions are
-        # error-controlled.
+        # At Re = 0 the velocity has no time derivative (no inertia): it is algebraic,
+        # fixed at each instant by the equilibrium of the elastic solid with the fluid
+        # traction, and it is not error-controlled.  The solid stress is not: it is the
+        # solid's memory of its undeformed state, and a start-up taken in large steps
+        # leaves an error in it that the solid then carries round for ever (a particle
+        # whose rest shape is no longer the circle, seen as a lasting oscillation of D
+        # at half the tank-treading period: 3.3% over 5 time units at 64 surface nodes
+        # with the shape alone controlled, 0.40% with the stress, 0.35% at Re = 0.125).
+        stress = (np.arange(prob.stress.offset, prob.stress.offset + prob.stress.n)
+                  if prob.solid is not None else None)
         if self.case.flow.Re == 0:
-            return []
-        slots = [np.arange(n_flow)]
-        if prob.solid is not None:
-            slots.append(np.arange(prob.stress.offset, prob.stress.offset + prob.stress.n))
-        return slots
+            return [] if stress is None else [stress]
+        return [np.arange(n_flow)] + ([] if stress is None else [stress])
 
     def _extrapolation_weights(self, t: float):
         """Lagrange weights of the last three levels for extrapolating to ``t``."""

@@ -100,6 +100,18 @@ def test_stokes_limit_takes_larger_steps():
     assert abs(s0["p0_D"][-1] - s1["p0_D"][-1]) < 0.05 * s1["p0_D"][-1]
 
 
+def test_stokes_limit_keeps_the_solid_memory():
+    """At Re = 0 the velocity is algebraic, but the stress is the solid's memory of its
+    circle and must be error-controlled: a start-up in steps too large for it leaves a
+    particle whose rest shape is no longer round (D = 4e-3 after the walls stop, with
+    the shape alone controlled; a lasting oscillation of D while they run)."""
+    case = _case(Re=0.0, t_end=8.0, channel=dict(stop_time=3.0))
+    _, s = _run(case)
+    print(f"\nRe = 0 recovery: D {s['p0_D'][s['time'] == 3.0][0]:.4f} -> {s['p0_D'][-1]:.5f}")
+    assert s["p0_D"][s["time"] == 3.0][0] > 0.15
+    assert s["p0_D"][-1] < 1.5e-3
+
+
 def test_almansi_and_neo_hookean_give_the_same_solid():
     """In 2D with det B = 1, Cayley-Hamilton gives B^-1 = tr(B) I - B, so
     I - B^-1 = (B - I) - (tr B - 2) I: the two laws differ by an isotropic stress only,
