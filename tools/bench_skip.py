@@ -6,7 +6,7 @@ One particle, Ca = 0.2, H = 8, L = 16, paper resolution (150 surface nodes) unle
 1. Re = 0 against Re = 0.125 from rest to t = 10: steps, Newton iterations, wall time,
    the wall time until D stays within 0.1% of its final value, and the final D (Re = 0
    assembles no inertia terms, integrates the fluid with the 3-point rule, and
-   error-controls only the shape).
+   error-controls the stress and the shape, not the algebraic velocity).
 2. Assembly of one Jacobian with and without the inertia terms on the same mesh.
 3. Unknowns: the solid stress only inside the particle against stress unknowns on every
    P2 node (the paper's three-field form carries a fluid stress too).

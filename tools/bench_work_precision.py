@@ -12,6 +12,12 @@ tighter step (``--ref-nodes``, ``--ref-tol``, BDF2), stated in the output.
 
     python tools/bench_work_precision.py [--nodes 48 72 100] [--tols 1e-2 3e-3 1e-3]
                                          [--res 0.125 0] [--t-end 10] [--window 2] [--write]
+                                         [--resume]
+
+``--resume`` starts from the stored rows: a row (or reference) already stored for the same
+Re, mesh, tol, scheme, solver, end time and window is kept, not rerun, so a sweep that was
+stopped, or one Re added to another, costs only the missing runs.  Each row records the
+Newton tolerance it ran with (``solver.newton_tol``, resolved).
 
 ``--write`` stores the rows in docs/data/work_precision.json, draws
 docs/figures/work_precision.png (log error against log wall time, the Pareto front of
@@ -51,6 +57,7 @@ def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: 
                      time={"t_end": t_end, "tol": tol, "scheme": scheme},
                      solver={"linear": solver})
     sim = Simulation(case)
+    newton_tol = case.newton_tolerance()
     T, D = [], []
     for t in np.arange(0.1, t_end + 1e-9, 0.1):
         sim.advance_to(float(t))
@@ -63,7 +70,7 @@ def one_run(Re: float, nodes: int, tol: float, scheme: str, solver: str, t_end: 
                 window=window, triangles=int(sim.problem.mesh.n_triangles), D=float(D[last].mean()),
                 D_range_window=float(np.ptp(D[last])), wall_s=wall, steps=int(sim.state.step),
                 rejected=int(sim.rejected), newton=int(sim.newton_iterations),
-                factorizations=int(sim.newton.total_factorizations))
+                factorizations=int(sim.newton.total_factorizations), newton_tol=newton_tol)
 
 
 def in_fresh_process(*args) -> dict:
@@ -146,18 +153,18 @@ def table(data: dict) -> list[str]:
                   f"{tri}tol {ref['tol']:g}, {ref['scheme']}; "
                   f"{ref['wall_s']:.0f} s).", "",
                   "| nodes | triangles | tol | scheme | solver | D | error | wall (s) | steps "
-                  "| rejected | Newton | factorizations | Pareto |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| rejected | Newton | factorizations | Newton tol | Pareto |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, r in enumerate(rows):
             lines.append(f"| {r['nodes']} | {_f(r, 'triangles', 'd')} | {r['tol']:g} | "
                          f"{r['scheme']} | {r['solver']} | {r['D']:.5f} | {r['error']:.1e} | "
                          f"{r['wall_s']:.1f} | {r['steps']} | {_f(r, 'rejected', 'd')} | "
                          f"{_f(r, 'newton', 'd')} | {_f(r, 'factorizations', 'd')} | "
-                         f"{'yes' if i in front else ''} |")
+                         f"{_f(r, 'newton_tol', 'g')} | {'yes' if i in front else ''} |")
         failed = [r for r in data["rows"] if r.get("Re") == float(Re) and "failed" in r]
         for r in failed:
             lines.append(f"| {r['nodes']} | | {r['tol']} | {r['scheme']} | {r['solver']} | "
-                         f"failed: {r['failed']} | | | | | | | |")
+                         f"failed: {r['failed']} | | | | | | | | |")
         lines.append("")
     return lines
 
@@ -217,6 +224,8 @@ def main(argv=None):
                     help="D is the mean over this last part of the run")
     ap.add_argument("--one", nargs=7, help=argparse.SUPPRESS)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--resume", action="store_true",
+                    help="keep the stored rows and references, run only the missing ones")
     ap.add_argument("--report", action="store_true", help="only rewrite the docs from the JSON")
     ap.add_argument("--from-log", help="rebuild the JSON from the printed log of a stopped run")
     a = ap.parse_args(argv)
@@ -244,9 +253,26 @@ def main(argv=None):
     names = solvers()
     print(f"time schemes {schemes}; linear solvers installed {names}", flush=True)
     data = {"command": cmd.strip(), "references": {}, "rows": []}
+    if a.resume and DATA.exists():
+        data = json.loads(DATA.read_text())
+        if cmd.strip() not in data["command"]:
+            data["command"] += f"`, then `{cmd.strip()}"
+
+    def stored(Re, nodes, tol, scheme, solver):
+        for r in data["rows"]:
+            if ("failed" not in r and r.get("Re") == Re and r.get("nodes") == nodes
+                    and r.get("tol") == tol and r.get("scheme") == scheme
+                    and r.get("solver") == solver and r.get("t_end") == a.t_end
+                    and r.get("window") == a.window):
+                return r
+        return None
+
     for Re in a.res:
-        ref = in_fresh_process(Re, a.ref_nodes, a.ref_tol, "bdf2", names[0], a.t_end,
-                               a.window)
+        ref = data["references"].get(f"{Re:g}")
+        if not (ref and ref.get("nodes") == a.ref_nodes and ref.get("tol") == a.ref_tol
+                and ref.get("t_end") == a.t_end and ref.get("window") == a.window):
+            ref = in_fresh_process(Re, a.ref_nodes, a.ref_tol, "bdf2", names[0], a.t_end,
+                                   a.window)
         if "failed" in ref:
             raise SystemExit(f"reference run failed: {ref['failed']}")
         data["references"][f"{Re:g}"] = ref
@@ -255,6 +281,14 @@ def main(argv=None):
             for tol in a.tols:
                 for scheme in schemes:
                     for solver in names:
+                        if stored(Re, nodes, tol, scheme, solver):
+                            continue
+                        # a failed row of the same run is replaced by the new attempt
+                        data["rows"] = [q for q in data["rows"] if not (
+                            q.get("Re") == Re and q.get("nodes") == nodes
+                            and str(q.get("tol")) in (str(tol), f"{tol:g}")
+                            and q.get("scheme") == scheme and q.get("solver") == solver
+                            and "failed" in q)]
                         r = in_fresh_process(Re, nodes, tol, scheme, solver, a.t_end,
                                              a.window)
                         if "failed" not in r:
