@@ -1,0 +1,131 @@
+"""Where the lasting oscillation of D in tank-treading comes from: the solid's memory.
+
+The solid stress is the only record of the undeformed circle.  An error in it acts as a
+changed rest shape, which the tank-treading material carries round: D then oscillates
+at half the revolution period of the material (about 6.7 time units at Ca = 0.2), and,
+once the walls stop, the particle relaxes to a shape that is not round.  This script
+measures both, for one particle (Ca = 0.2, Re = 0.125, H = 8, L = 16, from rest, the
+element sizes scaled with the surface nodes as in tools/validate_multi.py) under
+variants that each change one ingredient of the discretization:
+
+    D range   relative range of D over t = 25-30 (the walls running to t = 30)
+    rest D    D at t = 25 after the walls stopped at t = 15 (0 for a perfect memory)
+
+    python tools/memory_error.py [--nodes 64] [--only NAME ...] [--write]
+
+``--write`` stores the rows in docs/data/memory_error.json; the reading of them is in
+docs/stability.md (ca).  Each run takes about a minute at 64 nodes on one core.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+DATA = ROOT / "docs" / "data" / "memory_error.json"
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+
+from almansi.case import case_from_dict  # noqa: E402
+from almansi.rundir import RunDirectory, read_timeseries  # noqa: E402
+from almansi.simulation import run  # noqa: E402
+from validate_multi import mesh_keys  # noqa: E402
+
+#: name -> (what it changes, case keys replaced); mesh keys are added to mesh_keys(nodes)
+VARIANTS = {
+    "default": ("nothing", {}),
+    "Re=0": ("Stokes limit (no inertia, no elastic waves)", {"flow": {"Re": 0.0}}),
+    "shear start": ("fluid started in the developed shear flow",
+                    {"channel": {"initial_flow": "shear"}}),
+    "tol 1e-4": ("10x tighter time tolerance", {"time": {"tol": 1e-4}}),
+    "constrained trace": ("trace of tau fixed by det B = 1",
+                          {"solver": {"stress_trace": "constrained"}}),
+    "supg 0.5": ("SUPG added to the jump penalty", {"solver": {"supg": 0.5}}),
+    "jump penalty x3": ("3x the gradient-jump penalty", {"solver": {"stress_jump_penalty": 0.3}}),
+    "neo_hookean": ("upper-convected law", {"flow": {"law": "neo_hookean"}}),
+    "no surface relax": ("surface nodes move only normally", {"mesh": {"surface_relax": 0.0}}),
+    "centered normals": ("surface normal from the chord between the neighbours",
+                         {"mesh": {"surface_normals": "centered"}}),
+    "finer interior": ("far size 0.25, grading 0.05: the surface unchanged, about 1.6x "
+                       "the solid triangles", {"mesh": {"far_size": 0.25, "grading": 0.05}}),
+    "1.5x surface nodes": ("1.5x the surface nodes, far size unchanged", {"nodes": 1.5}),
+}
+T_RUN, T_STOP, T_REST, WINDOW = 30.0, 15.0, 25.0, 5.0
+
+
+def case_table(nodes: int, keys: dict, stop: float | None, t_end: float) -> dict:
+    keys = json.loads(json.dumps(keys))
+    n = int(round(nodes * keys.pop("nodes", 1.0)))
+    mesh = mesh_keys(n)
+    if n != nodes:
+        mesh["far_size"] = mesh_keys(nodes)["far_size"]
+    d = {"flow": {"Re": 0.125, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
+         "particles": [{"center": [8.0, 4.0], "diameter": 1.0}], "mesh": mesh,
+         "time": {"t_end": t_end, "dt": 0.01},
+         "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False}}
+    for sec, vals in keys.items():
+        d.setdefault(sec, {}).update(vals)
+    if stop is not None:
+        d["channel"]["stop_time"] = stop
+    return d
+
+
+def one(name: str, nodes: int, work: pathlib.Path) -> dict:
+    what, keys = VARIANTS[name]
+    row = {"variant": name, "changes": what}
+    for kind, stop, t_end in (("run", None, T_RUN), ("rest", T_STOP, T_REST)):
+        d = case_table(nodes, keys, stop, t_end)
+        out = work / f"{name.replace(' ', '_')}_{kind}"
+        t0 = time.perf_counter()
+        summary = run(case_from_dict(d, source="memory_error"),
+                      RunDirectory.create(out, force=True), quiet=True)
+        ts = read_timeseries(out)
+        t, D = ts["time"], ts["p0_D"]
+        row[f"{kind}_status"] = summary.get("status")
+        row[f"{kind}_wall_s"] = time.perf_counter() - t0
+        if kind == "run":
+            w = t >= T_RUN - WINDOW - 1e-9
+            row["surface_nodes"] = d["mesh"]["surface_nodes"]
+            row["D"] = float(D[w].mean())
+            row["D_range_rel"] = float(np.ptp(D[w]) / D[w].mean())
+            row["steps"] = int(summary.get("steps", 0))
+        else:
+            row["D_at_stop"] = float(D[np.argmin(abs(t - T_STOP))])
+            row["rest_D"] = float(D[-1])
+    return row
+
+
+def show(r: dict) -> None:
+    print(f"{r['variant']:>20}: D {r['D']:.5f}, range {r['D_range_rel']:.2e}, "
+          f"rest D {r['rest_D']:.2e} ({r['run_wall_s'] + r['rest_wall_s']:.0f} s)", flush=True)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--nodes", type=int, default=64)
+    ap.add_argument("--only", nargs="+", choices=list(VARIANTS), default=None)
+    ap.add_argument("--workdir", default=None)
+    ap.add_argument("--write", action="store_true")
+    a = ap.parse_args(argv)
+    work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_memory_"))
+    stored = json.loads(DATA.read_text()) if a.write and DATA.exists() else {}
+    rows = {r["variant"]: r for r in stored.get("rows", []) if stored.get("nodes") == a.nodes}
+    for name in a.only or VARIANTS:
+        rows[name] = one(name, a.nodes, work)
+        show(rows[name])
+        if a.write:
+            DATA.parent.mkdir(parents=True, exist_ok=True)
+            DATA.write_text(json.dumps({"nodes": a.nodes, "command": "python tools/memory_error.py "
+                                        f"--nodes {a.nodes} --write",
+                                        "rows": [rows[k] for k in VARIANTS if k in rows]},
+                                       indent=1))
+
+
+if __name__ == "__main__":
+    main()
