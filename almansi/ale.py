@@ -29,9 +29,10 @@ along the chord normals.
 A tangential velocity with zero mean relaxes the surface nodes towards the spacing that
 equidistributes ``int ds / h(s)`` (``relax_time``; 0 turns it off), h the target
 spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
-(:func:`~almansi.gaps.surface_targets`).  Away from gaps this is equal arc-length
-spacing, so the tips of an elongated particle keep their resolution; near a closing gap
-the nodes gather into it.  Edges stay straight: a midpoint moves with the mean of its two
+(:func:`~almansi.gaps.surface_targets`), and, with ``mesh.surface_max_turn``, where
+the surface bends so sharply that the polygon turns by more than that angle at a node.
+Away from gaps and sharp bends this is equal arc-length spacing, so the tips of an
+elongated particle keep their resolution; near a closing gap the nodes gather into it.  Edges stay straight: a midpoint moves with the mean of its two
 vertices.  Positions follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
@@ -116,7 +117,7 @@ class MeshMotion:
     """Mesh-velocity solver on one mesh topology (factor once per geometry update)."""
 
     def __init__(self, mesh: Mesh, relax_time: float = 0.25, normals: str = "upwind",
-                 base_spacing=None, gap_elements: float = 0.0):
+                 base_spacing=None, gap_elements: float = 0.0, max_turn: float = 0.0):
         if normals not in SURFACE_NORMALS:
             raise ValueError(f"unknown surface normal '{normals}' "
                              f"(valid: {', '.join(SURFACE_NORMALS)})")
@@ -125,6 +126,7 @@ class MeshMotion:
         self.normals = normals
         self.base_spacing = base_spacing
         self.gap_elements = gap_elements
+        self.max_turn = max_turn
         n_v = mesh.vertices.shape[0]
         x = mesh.vertices[:, 0]
         tol = 1e-9 * max(mesh.L, mesh.H)
@@ -201,10 +203,12 @@ class MeshMotion:
 
     def _targets(self, mesh: Mesh):
         """Target spacing at the surface nodes, or None for equal spacing."""
-        if self.base_spacing is None or self.gap_elements <= 0 or self.relax_time <= 0:
+        if (self.base_spacing is None or self.relax_time <= 0
+                or (self.gap_elements <= 0 and self.max_turn <= 0)):
             return None
         polys = [mesh.vertices[s] for s in mesh.surfaces]
-        return surface_targets(polys, mesh.L, mesh.H, self.gap_elements, self.base_spacing)
+        return surface_targets(polys, mesh.L, mesh.H, self.gap_elements, self.base_spacing,
+                               self.max_turn)
 
     def _spacing_velocity(self, P: np.ndarray, n: np.ndarray, h=None) -> np.ndarray:
         """Tangential velocity that relaxes the surface nodes over ``relax_time``

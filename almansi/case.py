@@ -97,7 +97,10 @@ class MeshConfig:
     factor ``remesh_area_change`` since the mesh was made (each 0: not checked).  Narrow
     gaps between particles, or between a particle and a wall, get at least
     ``gap_elements`` elements across (0: no gap refinement); a gap thinner than
-    ``min_gap`` diameters (of the smaller particle) stops the run."""
+    ``min_gap`` diameters (of the smaller particle) stops the run.  With
+    ``surface_max_turn`` > 0 (degrees) the surface nodes are also refined where the
+    polygon turns by more than that angle at a node (the tips of a strongly elongated
+    particle), down to a quarter of the base spacing (0: off; almansi/gaps.py)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -110,6 +113,7 @@ class MeshConfig:
     remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
     remesh_area_change: float = field(default=8.0, metadata=_rule(ge=0.0))
     gap_elements: float = field(default=4.0, metadata=_rule(ge=0.0))
+    surface_max_turn: float = field(default=0.0, metadata=_rule(ge=0.0))
     min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
 
 

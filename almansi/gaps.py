@@ -16,6 +16,18 @@ images).  Far from any gap both sums are large and h_gap does not bind.  On a su
 node (d_(1) = 0) this is the gap measured from that node, so the same expression gives
 the target spacing of the surface nodes (:func:`surface_targets`).
 
+Curvature.  Where a surface bends sharply (the tips of a strongly elongated particle)
+the base spacing may leave the polygon turning by a large angle at a node.  With a
+largest turn theta_max (``max_turn``), the target spacing is also at most
+
+    h_turn = theta_max / kappa,
+    kappa_i = |turn_(i-1) + 2 turn_i + turn_(i+1)| / 4 / ((l_(i-1) + l_i) / 2),
+
+(turn_i the signed angle between the two edges at node i, l_i the length of edge
+i -> i+1; the (1, 2, 1) weights keep an odd-even zigzag from reading as curvature),
+but not below a quarter of the base spacing, so that a corner the polygon cannot
+resolve does not ask for unbounded refinement.
+
 The periodic cut.  The mesh is periodic across the line x = x0; :func:`choose_cut`
 places x0 in the widest x-interval that no particle polygon covers, so that no particle
 is ever cut by it.
@@ -122,10 +134,34 @@ def gap_size(polygons, L: float, H: float, n_across: float):
     return h
 
 
-def surface_targets(polygons, L: float, H: float, n_across: float, base) -> list[np.ndarray]:
-    """Target spacing at the nodes of each surface, ``[(n_k,)]``: the smaller of
-    ``base[k]`` and the gap from that node to the nearest other surface (or image) or
-    wall, divided by ``n_across``."""
+def turning_angles(P: np.ndarray) -> np.ndarray:
+    """Signed angle (radians, > 0 turning left) between the two edges at each vertex of
+    the closed polygon ``P (n, 2)``, ``(n,)``: 0 where it runs straight on."""
+    e1 = np.roll(P, -1, 0) - P
+    e0 = P - np.roll(P, 1, 0)
+    cross = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0]
+    return np.arctan2(cross, np.sum(e0 * e1, 1))
+
+
+def curvature_spacing(P: np.ndarray, max_turn: float, floor: float) -> np.ndarray:
+    """The spacing ``(n,)`` at which the polygon ``P (n, 2)`` would turn by ``max_turn``
+    (radians) per node at its discrete curvature, at least ``floor`` (module docstring).
+    The curvature at node i is the (1, 2, 1)-weighted turn of nodes i-1, i, i+1 over
+    the arc length of node i, so that an odd-even zigzag of the nodes, whose turns
+    alternate in sign, does not read as curvature and ask for refinement everywhere."""
+    seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)                # edge i -> i+1
+    turn = turning_angles(P)
+    net = 0.25 * np.abs(np.roll(turn, 1) + 2.0 * turn + np.roll(turn, -1))
+    kappa = net / (0.5 * (np.roll(seg, 1) + seg))
+    return np.maximum(floor, max_turn / np.maximum(kappa, 1e-300))
+
+
+def surface_targets(polygons, L: float, H: float, n_across: float, base,
+                    max_turn: float = 0.0) -> list[np.ndarray]:
+    """Target spacing at the nodes of each surface, ``[(n_k,)]``: the smallest of
+    ``base[k]``, the gap from that node to the nearest other surface (or image) or wall
+    divided by ``n_across`` (0: no gap term) and, with ``max_turn`` > 0 (degrees), the
+    curvature spacing of the module docstring."""
     out = []
     dist = SurfaceDistance(polygons, L)
     for k, P in enumerate(polygons):
@@ -138,6 +174,8 @@ def surface_targets(polygons, L: float, H: float, n_across: float, base) -> list
         h = np.full(P.shape[0], float(base[k]))
         if n_across > 0:
             h = np.minimum(h, gap / n_across)
+        if max_turn > 0:
+            h = np.minimum(h, curvature_spacing(P, np.radians(max_turn), 0.25 * float(base[k])))
         out.append(h)
     return out
 

@@ -65,7 +65,7 @@ class Stepper:
     def __init__(self, problem: FlowProblem, newton: NewtonSolver, scheme_name: str = "bdf2",
                  geometry: str = "predicted", refactor_every: int = 10,
                  surface_relax: float = 0.25, surface_normals: str = "upwind",
-                 base_spacing=None, gap_elements: float = 0.0):
+                 base_spacing=None, gap_elements: float = 0.0, max_turn: float = 0.0):
         if geometry not in GEOMETRY_MODES:
             raise ValueError(f"unknown geometry mode '{geometry}' (valid: {', '.join(GEOMETRY_MODES)})")
         self.geometry = geometry
@@ -77,7 +77,7 @@ class Stepper:
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
         self.motion = (MeshMotion(problem.mesh, surface_relax, surface_normals, base_spacing,
-                                  gap_elements)
+                                  gap_elements, max_turn)
                        if self.moving else None)
         m = problem.mesh
         self._vel_slots = (m.vel_dof, m.n_vel + m.vel_dof)

@@ -4,7 +4,7 @@ import pytest
 
 from almansi.case import case_from_dict
 from almansi.gaps import (SurfaceDistance, choose_cut, cut_clearance, gap_size,
-                          surface_targets, thinnest_gaps, wrap_into)
+                          surface_targets, thinnest_gaps, turning_angles, wrap_into)
 from almansi.meshgen import MeshError, ParticleShape, case_mesh, channel_mesh
 from almansi.probes import locate
 from almansi.quality import mesh_quality
@@ -107,6 +107,38 @@ def test_spacing_needs_resample_flags_drift_both_ways():
     assert not spacing_needs_resample(P, np.full(64, np.pi / 64))[0]
     assert spacing_needs_resample(P, np.full(64, np.pi / 200))[0]       # too coarse
     assert spacing_needs_resample(P, np.full(64, np.pi / 16))[0]        # far too fine
+
+
+def test_curvature_refines_the_sharp_tips_of_an_elongated_surface():
+    """With mesh.surface_max_turn the target spacing falls where the polygon turns by
+    more than that angle per node (the tips of a 4:1 ellipse with 64 nodes at equal arc
+    length turn by 51 degrees), to max_turn / kappa, never below a quarter of the base;
+    a circle and the flanks keep the base; off (0) nothing changes; resampling at the
+    target cuts the turn at the tips by more than half."""
+    th = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
+    fine = np.c_[np.cos(th), 0.25 * np.sin(th)] + [8.0, 4.0]
+    base = [float(np.sum(np.linalg.norm(np.roll(fine, -1, 0) - fine, axis=1))) / 64]
+    P = resample_polygon(fine, np.full(len(fine), base[0]))
+    off = surface_targets([P], 16.0, 8.0, 4.0, base)[0]
+    assert np.allclose(off, base[0])
+    on = surface_targets([P], 16.0, 8.0, 4.0, base, max_turn=10.0)[0]
+    turn = np.abs(turning_angles(P))
+    assert np.degrees(turn.max()) > 40.0                     # the tips are unresolved
+    sharp = np.degrees(turn) > 10.0
+    flanks = np.abs(P[:, 0] - 8.0) < 0.5
+    assert np.all(on[sharp] < base[0])
+    assert on[np.argmax(turn)] < base[0] / 3
+    assert np.all(on >= 0.25 * base[0] - 1e-15)
+    assert np.allclose(on[flanks], base[0])
+    Q = resample_polygon(P, on)
+    assert Q.shape[0] > P.shape[0]
+    assert np.degrees(np.abs(turning_angles(Q)).max()) < np.degrees(turn.max()) / 2
+    C = circle((8.0, 4.0), 0.5, 64)                          # 5.6 degrees per node
+    assert np.allclose(surface_targets([C], 16.0, 8.0, 4.0, base, max_turn=10.0)[0], base[0])
+    # a zigzag of the nodes (+-20 degrees, alternating) is not curvature
+    Z = C + 0.02 * np.where(np.arange(64) % 2 == 0, 1.0, -1.0)[:, None] * (C - [8.0, 4.0])
+    assert np.abs(np.degrees(turning_angles(Z))).max() > 15.0
+    assert np.allclose(surface_targets([Z], 16.0, 8.0, 4.0, base, max_turn=10.0)[0], base[0])
 
 
 def test_choose_cut_keeps_a_clear_cut_and_moves_a_blocked_one():
