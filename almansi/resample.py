@@ -61,7 +61,10 @@ def resample_polygon(P: np.ndarray, target: np.ndarray, n_min: int = 16) -> np.n
     curve = CubicSpline(s, closed, bc_type="periodic")
     h = CubicSpline(s, np.append(target, target[0]), bc_type="periodic")
     fine = np.linspace(0.0, s[-1], 16 * n + 1)
-    dens = 1.0 / np.maximum(h(fine), 1e-3 * float(np.min(target)))
+    # the spline of h can overshoot where the target changes abruptly (a node refined
+    # four-fold next to one that is not); clipped to the targets' own range, the spacing
+    # never falls below the finest target asked for
+    dens = 1.0 / np.clip(h(fine), float(np.min(target)), float(np.max(target)))
     cum = np.concatenate([[0.0], np.cumsum(0.5 * (dens[1:] + dens[:-1]) * np.diff(fine))])
     N = max(int(n_min), int(round(cum[-1])))
     s_new = np.interp(np.linspace(0.0, cum[-1], N + 1)[:-1], cum, fine)

@@ -102,6 +102,20 @@ def test_resample_keeps_area_and_follows_the_target():
     assert polygon_area_centroid(Q2)[0] == pytest.approx(A, rel=1e-12)
 
 
+def test_resample_spacing_stays_within_the_targets_at_abrupt_changes():
+    """A target that drops four-fold and back within a few nodes (the curvature or gap
+    refinement of one tip) makes the spline of h undershoot to 0.4 x its smallest value;
+    the nodes still keep at least the smallest spacing asked for."""
+    P = circle((0.0, 0.0), 1.0, 64)
+    h = np.full(64, 0.1)
+    h[20:22] = 0.025
+    h[24:26] = 0.025
+    Q = resample_polygon(P, h)
+    seg = np.linalg.norm(np.roll(Q, -1, 0) - Q, axis=1)
+    assert seg.min() > 0.9 * 0.025
+    assert seg.max() < 1.1 * 0.1
+
+
 def test_spacing_needs_resample_flags_drift_both_ways():
     P = circle((0.0, 0.0), 0.5, 64)
     assert not spacing_needs_resample(P, np.full(64, np.pi / 64))[0]
