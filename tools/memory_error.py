@@ -12,9 +12,10 @@ variants that each change one ingredient of the discretization:
     rest D    D at t = 25 after the walls stopped at t = 15 (0 for a perfect memory)
 
     python tools/memory_error.py [--nodes 64] [--only NAME ...] [--write]
+    python tools/memory_error.py --report      # the stored rows as a markdown table
 
-``--write`` stores the rows in docs/data/memory_error.json; the reading of them is in
-docs/stability.md (ca).  Each run takes about a minute at 64 nodes on one core.
+``--write`` stores the rows in docs/data/memory_error.json; the table and the reading of
+it are in docs/stability.md (ca).  Each run takes about a minute at 64 nodes on one core.
 """
 from __future__ import annotations
 
@@ -106,13 +107,29 @@ def show(r: dict) -> None:
           f"rest D {r['rest_D']:.2e} ({r['run_wall_s'] + r['rest_wall_s']:.0f} s)", flush=True)
 
 
+def table(data: dict) -> str:
+    """The stored rows as a markdown table."""
+    lines = [f"`{data['command']}`", "",
+             "| variant | what it changes | surface nodes | D | D range (rel.) | rest D "
+             "| steps to t = 30 |", "|---|---|---|---|---|---|---|"]
+    for r in data["rows"]:
+        lines.append(f"| {r['variant']} | {r['changes']} | {r['surface_nodes']} | "
+                     f"{r['D']:.5f} | {r['D_range_rel']:.2e} | {r['rest_D']:.2e} | "
+                     f"{r['steps']} |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=64)
     ap.add_argument("--only", nargs="+", choices=list(VARIANTS), default=None)
     ap.add_argument("--workdir", default=None)
     ap.add_argument("--write", action="store_true")
+    ap.add_argument("--report", action="store_true", help="print the stored rows as a table")
     a = ap.parse_args(argv)
+    if a.report:
+        print(table(json.loads(DATA.read_text())))
+        return
     work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_memory_"))
     stored = json.loads(DATA.read_text()) if a.write and DATA.exists() else {}
     rows = {r["variant"]: r for r in stored.get("rows", []) if stored.get("nodes") == a.nodes}
