@@ -15,6 +15,11 @@ stored (keeping what follows its notes marker), ``all`` runs every test and then
     python tools/stress.py all      [--nodes 64]
     python tools/stress.py report
 
+``--set KEY=VALUE`` (repeatable, as for ``python -m almansi``) changes every case of a
+test, e.g. ``--set mesh.surface_max_turn=10``; with it ``--tag NAME`` is required and the
+record goes to ``docs/data/stress_<test>_<NAME>.json``, beside the default-settings
+record that the report shows.
+
 ``--nodes N`` sets the surface nodes of each particle, the element sizes scaled with it as
 in tools/validate_multi.py (``mesh_keys``); ``--workdir DIR`` keeps the run directories
 (default: a new temporary folder); ``--quick`` shortens every end time, to check that a
@@ -109,7 +114,7 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
 from almansi import __version__  # noqa: E402
-from almansi.case import case_from_dict  # noqa: E402
+from almansi.case import apply_overrides, case_from_dict  # noqa: E402
 from almansi.gaps import polygon_overlap, thinnest_gaps  # noqa: E402
 from almansi.meshgen import case_mesh, perturb_interior  # noqa: E402
 from almansi.quality import mesh_quality  # noqa: E402
@@ -216,6 +221,8 @@ def nonfinite_outputs(out: pathlib.Path) -> list[str]:
 def run_case(d: dict, out: pathlib.Path, label: str, on_step=None) -> Outcome:
     """Run case table ``d`` into ``out`` and say how it ended; a SolverFailure is an
     outcome, and so is any other exception (status "crashed")."""
+    if SETTINGS:
+        d = apply_overrides(json.loads(json.dumps(d)), SETTINGS)
     case = case_from_dict(d, source=f"stress:{label}")
     t0 = time.perf_counter()
     status, message = "completed", ""
@@ -241,6 +248,10 @@ def run_case(d: dict, out: pathlib.Path, label: str, on_step=None) -> Outcome:
                    last_good_saved=(out / "last_good_state.npz").exists(),
                    final_D=p0.get("D", math.nan), final_phi=p0.get("phi", math.nan),
                    series=series)
+
+
+#: the --set items applied to every case (empty: the defaults)
+SETTINGS: list[str] = []
 
 
 # ---------------------------------------------------------------------- measures
@@ -307,7 +318,10 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
     command = f"python tools/stress.py {name} --nodes {a.nodes}" + (" --quick" if a.quick else "")
     if name == "gap" and getattr(a, "configs", None):
         command += " --configs " + " ".join(a.configs)
+    if SETTINGS:
+        command += "".join(f" --set {s}" for s in SETTINGS) + f" --tag {a.tag}"
     return dict(test=name, command=command, nodes=a.nodes, mesh=mesh_keys(a.nodes),
+                settings=list(SETTINGS), tag=a.tag or "",
                 quick=a.quick, almansi_version=__version__,
                 date=datetime.date.today().isoformat(), criterion=criterion,
                 passed=bool(passed), rows=rows, **extra)
@@ -315,7 +329,8 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
 
 def save(rec: dict) -> None:
     DATA.mkdir(parents=True, exist_ok=True)
-    path = DATA / f"stress_{rec['test']}.json"
+    path = DATA / (f"stress_{rec['test']}" + (f"_{rec['tag']}" if rec.get("tag") else "")
+                   + ".json")
     path.write_text(json.dumps(rec, indent=1, default=float))
     print(f"{'PASS' if rec['passed'] else 'FAIL'} {rec['test']}: {rec['criterion']}")
     print(f"  stored in {path}")
@@ -890,7 +905,15 @@ def main(argv=None) -> int:
     ap.add_argument("--configs", nargs="+", choices=("pair", "wall"), default=None,
                     help="gap: rerun these configurations only (the others' rows are kept "
                          "from the stored record of the same --nodes)")
+    ap.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
+                    help="change every case of the test (needs --tag)")
+    ap.add_argument("--tag", default=None, help="name of the record made with --set")
     a = ap.parse_args(argv)
+    if a.settings and not a.tag:
+        ap.error("--set needs --tag NAME (the record goes to stress_<test>_<NAME>.json)")
+    if a.tag and not _re.fullmatch(r"[A-Za-z0-9_.-]+", a.tag):
+        ap.error(f"--tag {a.tag!r}: letters, digits, '_', '.', '-' only")
+    SETTINGS[:] = a.settings
     if a.test == "report":
         report(a)
         return 0
