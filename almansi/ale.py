@@ -32,8 +32,9 @@ spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
 (:func:`~almansi.gaps.surface_targets`), and, with ``mesh.surface_max_turn``, where
 the surface bends so sharply that the polygon turns by more than that angle at a node.
 Away from gaps and sharp bends this is equal arc-length spacing, so the tips of an
-elongated particle keep their resolution; near a closing gap the nodes gather into it.  Edges stay straight: a midpoint moves with the mean of its two
-vertices.  Positions follow the time scheme of the flow,
+elongated particle keep their resolution; near a closing gap the nodes gather into it.
+Edges stay straight: a midpoint moves with the mean of its two vertices. Positions
+follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
 
