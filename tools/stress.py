@@ -16,9 +16,10 @@ stored (keeping what follows its notes marker), ``all`` runs every test and then
     python tools/stress.py report
 
 ``--set KEY=VALUE`` (repeatable, as for ``python -m almansi``) changes every case of a
-test, e.g. ``--set mesh.surface_max_turn=10``; with it ``--tag NAME`` is required and the
-record goes to ``docs/data/stress_<test>_<NAME>.json``, beside the default-settings
-record that the report shows.
+test, e.g. ``--set mesh.surface_max_turn=10``; with it ``--tag NAME`` is required.  A
+tagged record goes to ``docs/data/stress_<test>_<NAME>.json``, beside the untagged one
+that the report shows (``--tag`` alone: the default settings, e.g. at another
+``--nodes``).
 
 ``--nodes N`` sets the surface nodes of each particle, the element sizes scaled with it as
 in tools/validate_multi.py (``mesh_keys``); ``--workdir DIR`` keeps the run directories
@@ -318,8 +319,7 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
     command = f"python tools/stress.py {name} --nodes {a.nodes}" + (" --quick" if a.quick else "")
     if name == "gap" and getattr(a, "configs", None):
         command += " --configs " + " ".join(a.configs)
-    if SETTINGS:
-        command += "".join(f" --set {s}" for s in SETTINGS) + f" --tag {a.tag}"
+    command += "".join(f" --set {s}" for s in SETTINGS) + (f" --tag {a.tag}" if a.tag else "")
     return dict(test=name, command=command, nodes=a.nodes, mesh=mesh_keys(a.nodes),
                 settings=list(SETTINGS), tag=a.tag or "",
                 quick=a.quick, almansi_version=__version__,
