@@ -100,7 +100,11 @@ class MeshConfig:
     ``min_gap`` diameters (of the smaller particle) stops the run.  With
     ``surface_max_turn`` > 0 (degrees) the surface nodes are also refined where the
     polygon turns by more than that angle at a node (the tips of a strongly elongated
-    particle), down to a quarter of the base spacing (0: off; almansi/gaps.py)."""
+    particle), down to a quarter of the base spacing (0: off; almansi/gaps.py).  At the
+    default of 10 degrees a circle of 36 or more nodes is not refined; at 64 nodes the
+    option lets Ca = 0.65 run to a tank-treading state where it stopped at t = 7.4 and
+    halves the lasting oscillation of D at Ca = 0.5; at 150 nodes it changes the steady
+    D of the Ca sweep by at most 0.06% (docs/stability.md)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -113,7 +117,7 @@ class MeshConfig:
     remesh_radius_ratio: float = field(default=0.2, metadata=_rule(ge=0.0))
     remesh_area_change: float = field(default=8.0, metadata=_rule(ge=0.0))
     gap_elements: float = field(default=4.0, metadata=_rule(ge=0.0))
-    surface_max_turn: float = field(default=0.0, metadata=_rule(ge=0.0))
+    surface_max_turn: float = field(default=10.0, metadata=_rule(ge=0.0))
     min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
 
 

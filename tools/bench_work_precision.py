@@ -173,6 +173,7 @@ def plot(data: dict) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
     fig, axes = plt.subplots(1, len(data["references"]), figsize=(11, 4.5), squeeze=False)
     marks = {"bdf2": "o", "bdf1": "s"}
     for ax, Re in zip(axes[0], data["references"]):
@@ -192,6 +193,7 @@ def plot(data: dict) -> None:
         ax.set_ylabel("|D / D_ref - 1|")
         ax.set_title(f"Ca = 0.2, Re = {Re}")
         ax.grid(True, which="both", alpha=0.3)
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.legend(fontsize=7)
     fig.tight_layout()
     FIG.parent.mkdir(parents=True, exist_ok=True)
