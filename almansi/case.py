@@ -97,14 +97,17 @@ class MeshConfig:
     factor ``remesh_area_change`` since the mesh was made (each 0: not checked).  Narrow
     gaps between particles, or between a particle and a wall, get at least
     ``gap_elements`` elements across (0: no gap refinement); a gap thinner than
-    ``min_gap`` diameters (of the smaller particle) stops the run.  With
+    ``min_gap`` diameters (of the smaller particle) stops the run. With
     ``surface_max_turn`` > 0 (degrees) the surface nodes are also refined where the
-    polygon turns by more than that angle at a node (the tips of a strongly elongated
-    particle), down to a quarter of the base spacing (0: off; almansi/gaps.py).  At the
-    default of 10 degrees a circle of 36 or more nodes is not refined; at 64 nodes the
-    option lets Ca = 0.65 run to a tank-treading state where it stopped at t = 7.4 and
-    halves the lasting oscillation of D at Ca = 0.5; at 150 nodes it changes the steady
-    D of the Ca sweep by at most 0.06% (docs/stability.md)."""
+    polygon turns by more than that angle at a node (the tips of a strongly
+    elongated particle), down to a quarter of the base spacing (0: off;
+    almansi/gaps.py), and only where it turns by more than 1.5x the initial circle's
+    360 / ``surface_nodes`` (:meth:`Case.surface_turn_limit`, so a coarse surface
+    keeps the resolution asked for until the particle bends well beyond it). At the
+    default of 10 degrees, at 64 nodes the option lets Ca = 0.65 run to a
+    tank-treading state where it stopped at t = 7.4 and halves the lasting
+    oscillation of D at Ca = 0.5; at 150 nodes it changes the steady D of the Ca
+    sweep by at most 0.06% (docs/stability.md)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -167,6 +170,12 @@ class OutputConfig:
 NEWTON_TOL_FRACTION = 0.01
 NEWTON_TOL_MAX = 1e-5
 
+#: Curvature refinement of the surface nodes acts where the polygon turns by more than
+#: ``mesh.surface_max_turn`` per node, and by more than this many times the turn of the
+#: initial circle (:meth:`Case.surface_turn_limit`): 10 degrees from 54 surface nodes up,
+#: 22.5 degrees at 24.
+SURFACE_TURN_CIRCLE = 1.5
+
 
 @dataclass(frozen=True)
 class SolverConfig:
@@ -225,6 +234,16 @@ class Case:
         if tol is None:
             return min(NEWTON_TOL_MAX, NEWTON_TOL_FRACTION * self.time.tol)
         return tol
+
+    def surface_turn_limit(self) -> float:
+        """The turn per surface node (degrees) above which surface nodes are refined:
+        ``mesh.surface_max_turn``, but at least ``SURFACE_TURN_CIRCLE`` x the turn of the
+        initial circle (360 / ``mesh.surface_nodes``), so that a coarse surface is refined
+        only where the particle bends well beyond the resolution asked for; 0: off."""
+        m = self.mesh
+        if m.surface_max_turn <= 0:
+            return 0.0
+        return max(m.surface_max_turn, SURFACE_TURN_CIRCLE * 360.0 / m.surface_nodes)
 
     def output_path(self) -> pathlib.Path:
         """``output.directory`` resolved against the case file's folder."""

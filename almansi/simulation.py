@@ -171,7 +171,7 @@ class Simulation:
                        c.time.scheme, geometry=c.solver.geometry,
                        surface_relax=c.mesh.surface_relax, surface_normals=c.mesh.surface_normals,
                        base_spacing=self.base_spacing, gap_elements=c.mesh.gap_elements,
-                       max_turn=c.mesh.surface_max_turn)
+                       max_turn=c.surface_turn_limit())
 
     # ------------------------------------------------------------------ remeshing
     #: a particle this close to the periodic cut (in diameters) triggers a remesh ...
@@ -203,9 +203,9 @@ class Simulation:
                 raise SolverFailure(f"{exc} (t = {self.state.t:.6g})") from exc
             if cut_clearance(polys, alt, mesh.L) > 2 * c:      # only if it helps
                 return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
-        if m.gap_elements > 0 or m.surface_max_turn > 0:
+        if m.gap_elements > 0 or self.case.surface_turn_limit() > 0:
             targets = surface_targets(polys, mesh.L, mesh.H, m.gap_elements, self.base_spacing,
-                                      m.surface_max_turn)
+                                      self.case.surface_turn_limit())
             for k, (P, h) in enumerate(zip(polys, targets)):
                 seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
                 worst = float(np.max(seg / (0.5 * (h + np.roll(h, -1)))))
@@ -231,7 +231,7 @@ class Simulation:
         mesh = self.stepper.mesh_at(self.state)
         plan = plan_remesh(mesh, self.base_spacing, m.gap_elements,
                            cut_clearance=self.CUT_KEEP * self.diameters.min(),
-                           max_turn=m.surface_max_turn)
+                           max_turn=self.case.surface_turn_limit())
         new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size,
                           plan=plan, gap_elements=m.gap_elements)
         new_problem = build_problem(self.case, new_mesh)

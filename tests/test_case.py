@@ -391,3 +391,16 @@ def test_a_gap_below_min_gap_is_refused_at_load(centers, match):
         case_from_dict(d)
     d["mesh"] = {"min_gap": 0.001}
     case_from_dict(d)          # allowed once min_gap is below the gap
+
+
+def test_surface_turn_limit_follows_the_surface_resolution():
+    """Curvature refinement acts above mesh.surface_max_turn (default 10 degrees), but
+    never below 1.5x the turn of the initial circle, so a coarse surface is not refined
+    from the start; 0 turns it off."""
+    def limit(**mesh):
+        return case_from_dict({"particles": [{"center": [8.0, 4.0]}], "mesh": mesh}
+                              ).surface_turn_limit()
+    assert limit(surface_nodes=64) == 10.0
+    assert limit(surface_nodes=150) == 10.0
+    assert limit(surface_nodes=24) == pytest.approx(22.5)
+    assert limit(surface_nodes=64, surface_max_turn=0.0) == 0.0
