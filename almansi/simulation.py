@@ -203,9 +203,10 @@ class Simulation:
                 raise SolverFailure(f"{exc} (t = {self.state.t:.6g})") from exc
             if cut_clearance(polys, alt, mesh.L) > 2 * c:      # only if it helps
                 return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
-        if m.gap_elements > 0 or self.case.surface_turn_limit() > 0:
+        max_turn = self.case.surface_turn_limit()
+        if m.gap_elements > 0 or max_turn > 0:
             targets = surface_targets(polys, mesh.L, mesh.H, m.gap_elements, self.base_spacing,
-                                      self.case.surface_turn_limit())
+                                      max_turn)
             for k, (P, h) in enumerate(zip(polys, targets)):
                 seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
                 worst = float(np.max(seg / (0.5 * (h + np.roll(h, -1)))))
@@ -324,12 +325,13 @@ class Simulation:
         n_flow = 2 * prob.dofs.n_vel
         # At Re = 0 the velocity has no time derivative (no inertia): it is algebraic,
         # fixed at each instant by the equilibrium of the elastic solid with the fluid
-        # traction, and it is not error-controlled.  The solid stress is not: it is the
-        # solid's memory of its undeformed state, and a start-up taken in large steps
-        # leaves an error in it that the solid then carries round for ever (a particle
-        # whose rest shape is no longer the circle, seen as a lasting oscillation of D
-        # at half the tank-treading period: 3.3% over 5 time units at 64 surface nodes
-        # with the shape alone controlled, 0.40% with the stress, 0.35% at Re = 0.125).
+        # traction, and it is not error-controlled.  The solid stress is a differential
+        # state: it is the solid's memory of its undeformed state, and a start-up taken
+        # in large steps leaves an error in it that the solid then carries round for ever
+        # (a particle whose rest shape is no longer the circle, seen as a lasting
+        # oscillation of D at half the tank-treading period: 3.3% over 5 time units at
+        # 64 surface nodes with the shape alone controlled, 0.40% with the stress, 0.35%
+        # at Re = 0.125).
         stress = (np.arange(prob.stress.offset, prob.stress.offset + prob.stress.n)
                   if prob.solid is not None else None)
         if self.case.flow.Re == 0:

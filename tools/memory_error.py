@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 from almansi.case import case_from_dict  # noqa: E402
 from almansi.rundir import RunDirectory, read_timeseries  # noqa: E402
 from almansi.simulation import run  # noqa: E402
+from stress import base_case, with_keys  # noqa: E402
 from validate_multi import mesh_keys  # noqa: E402
 
 #: name -> (what it changes, case keys replaced); mesh keys are added to mesh_keys(nodes)
@@ -61,17 +62,13 @@ T_RUN, T_STOP, T_REST, WINDOW = 30.0, 15.0, 25.0, 5.0
 
 
 def case_table(nodes: int, keys: dict, stop: float | None, t_end: float) -> dict:
-    keys = json.loads(json.dumps(keys))
+    """The single-particle case of tools/stress.py with the variant's keys (``nodes``:
+    a factor on the surface nodes, the far size kept) and the walls stopped at ``stop``."""
+    keys = dict(keys)
     n = int(round(nodes * keys.pop("nodes", 1.0)))
-    mesh = mesh_keys(n)
-    if n != nodes:
-        mesh["far_size"] = mesh_keys(nodes)["far_size"]
-    d = {"flow": {"Re": 0.125, "Ca": 0.2}, "channel": {"H": 8.0, "L": 16.0},
-         "particles": [{"center": [8.0, 4.0], "diameter": 1.0}], "mesh": mesh,
-         "time": {"t_end": t_end, "dt": 0.01},
-         "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False}}
-    for sec, vals in keys.items():
-        d.setdefault(sec, {}).update(vals)
+    d = base_case(n, t_end, interval=0.25)
+    d["mesh"]["far_size"] = mesh_keys(nodes)["far_size"]
+    d = with_keys(d, **keys)
     if stop is not None:
         d["channel"]["stop_time"] = stop
     return d

@@ -327,10 +327,14 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
                 passed=bool(passed), rows=rows, **extra)
 
 
+def record_path(test: str, tag: str | None = None) -> pathlib.Path:
+    """Where the record of ``test`` (made with ``--tag tag``, if any) is stored."""
+    return DATA / (f"stress_{test}" + (f"_{tag}" if tag else "") + ".json")
+
+
 def save(rec: dict) -> None:
     DATA.mkdir(parents=True, exist_ok=True)
-    path = DATA / (f"stress_{rec['test']}" + (f"_{rec['tag']}" if rec.get("tag") else "")
-                   + ".json")
+    path = record_path(rec["test"], rec.get("tag"))
     path.write_text(json.dumps(rec, indent=1, default=float))
     print(f"{'PASS' if rec['passed'] else 'FAIL'} {rec['test']}: {rec['criterion']}")
     print(f"  stored in {path}")
@@ -615,7 +619,7 @@ def check_gap(a) -> dict:
     only; the rows of the others come from the stored record of the same resolution."""
     cases = gap_cases(a.nodes, a.times)
     chosen = a.configs or list(cases)
-    stored = DATA / "stress_gap.json"
+    stored = record_path("gap", a.tag)
     old = json.loads(stored.read_text()) if stored.exists() and a.configs else None
     if old is not None and (old.get("nodes") != a.nodes or old.get("quick") != a.quick):
         raise SystemExit(f"--configs: the stored gap record is of {old.get('nodes')} nodes "
@@ -861,7 +865,7 @@ NOTES = "<!-- notes: kept by tools/stress.py report -->"
 
 def report(_a=None) -> None:
     recs = [json.loads(f.read_text()) for name in TESTS
-            if (f := DATA / f"stress_{name}.json").exists()]
+            if (f := record_path(name)).exists()]
     lines = ["# Numerical stability: stress tests", "",
              "Written by `python tools/stress.py report` from docs/data/stress_*.json; "
              "what each test measures and its criterion are in the docstring of "
