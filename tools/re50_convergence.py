@@ -1,0 +1,125 @@
+"""Is the unsettled D(t) of Re = 50 physics or mesh?  The same run at two resolutions.
+
+Ca = 0.2, Re = 50, H = 8, L = 16, starting in the developed shear flow, constrained
+stress trace (the transported trace stops in the start-up overshoot), to t = 60.  Each
+resolution's D(t) is stored; ``report`` lists the turning points of D(t) side by side and
+the largest difference of D between the runs over time windows.  If the runs agree, the
+unsteadiness belongs to the model, not to the mesh.
+
+    python tools/re50_convergence.py run --nodes 100 [--max-turn 0] [--t-end 60]
+    python tools/re50_convergence.py record RUNDIR     # store a finished run's D(t)
+    python tools/re50_convergence.py report
+
+Records: docs/data/re50_convergence.json (one row per surface-node count).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import tempfile
+
+import numpy as np
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(ROOT))
+
+import validate_multi as vm  # noqa: E402
+
+DATA = ROOT / "docs" / "data" / "re50_convergence.json"
+
+
+def case_dict(nodes: int, t_end: float, max_turn: float) -> dict:
+    return {"flow": {"Re": 50.0, "Ca": 0.2},
+            "channel": {"H": 8.0, "L": 16.0, "initial_flow": "shear"},
+            "particles": [{"center": [8.0, 4.0]}],
+            "mesh": {**vm.mesh_keys(nodes), "surface_max_turn": max_turn},
+            "solver": {"stress_trace": "constrained"},
+            "time": {"t_end": t_end, "dt": 0.01},
+            "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
+
+
+def row_from(rundir: pathlib.Path) -> dict:
+    """The D(t) record of a finished (or stopped) run directory."""
+    ts = np.genfromtxt(rundir / "timeseries.csv", delimiter=",", names=True)
+    summary = json.loads((rundir / "summary.json").read_text())
+    resolved = (rundir / "case.resolved.toml").read_text()
+    import tomllib
+    case = tomllib.loads(resolved.split("\n", 1)[1] if resolved.startswith("#") else resolved)
+    return dict(nodes=case["mesh"]["surface_nodes"],
+                max_turn=case["mesh"].get("surface_max_turn", 0.0),
+                status=summary["status"], final_time=float(ts["time"][-1]),
+                steps=summary["steps"], remeshes=summary["remeshes"],
+                wall_seconds=summary.get("wall_seconds"),
+                t=ts["time"].tolist(), D=ts["p0_D"].tolist(), phi=ts["p0_phi"].tolist())
+
+
+def store(row: dict) -> None:
+    data = json.loads(DATA.read_text()) if DATA.exists() else {"rows": []}
+    data["rows"] = sorted([r for r in data["rows"] if r["nodes"] != row["nodes"]] + [row],
+                          key=lambda r: r["nodes"])
+    DATA.write_text(json.dumps(data, indent=1))
+    print({k: v for k, v in row.items() if k not in ("t", "D", "phi")})
+
+
+def turning_points(t: np.ndarray, D: np.ndarray, t_from: float = 4.0, min_swing=2e-3):
+    """Local extrema of D(t) after ``t_from`` whose swing from the previous kept one is
+    at least ``min_swing``."""
+    s = np.diff(D)
+    idx = np.flatnonzero(s[:-1] * s[1:] < 0) + 1
+    kept = []
+    for i in idx:
+        if t[i] < t_from:
+            continue
+        if kept and abs(D[i] - D[kept[-1]]) < min_swing:
+            continue
+        kept.append(i)
+    return [(float(t[i]), float(D[i])) for i in kept]
+
+
+def report() -> None:
+    rows = json.loads(DATA.read_text())["rows"]
+    for r in rows:
+        tp = turning_points(np.array(r["t"]), np.array(r["D"]))
+        print(f"{r['nodes']} nodes (max_turn {r['max_turn']:g}, {r['status']} at "
+              f"t = {r['final_time']:g}, {r['steps']} steps, {r['remeshes']} remeshes): "
+              "turning points of D: " + ", ".join(f"{t:.1f}: {d:.3f}" for t, d in tp))
+    if len(rows) >= 2:
+        a, b = rows[-2], rows[-1]
+        ta, Da = np.array(a["t"]), np.array(a["D"])
+        tb, Db = np.array(b["t"]), np.array(b["D"])
+        t_end = min(ta[-1], tb[-1])
+        print(f"\n|D({a['nodes']}) - D({b['nodes']})| over time windows:")
+        print("| t | max difference | max D (finer) |\n|---|---|---|")
+        for lo in range(0, int(t_end), 10):
+            tt = np.arange(lo, min(lo + 10, t_end) + 1e-9, 0.5)
+            diff = np.abs(np.interp(tt, ta, Da) - np.interp(tt, tb, Db))
+            print(f"| {lo}-{min(lo + 10, t_end):g} | {diff.max():.4f} | "
+                  f"{np.interp(tt, tb, Db).max():.4f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("action", choices=("run", "record", "report"))
+    ap.add_argument("rundir", nargs="?")
+    ap.add_argument("--nodes", type=int, default=100)
+    ap.add_argument("--max-turn", type=float, default=0.0,
+                    help="mesh.surface_max_turn (0: off, as in the 150-node validation run)")
+    ap.add_argument("--t-end", type=float, default=60.0)
+    ap.add_argument("--workdir", default=None)
+    a = ap.parse_args(argv)
+    if a.action == "report":
+        report()
+    elif a.action == "record":
+        store(row_from(pathlib.Path(a.rundir)))
+    else:
+        out = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="re50_")) / f"re50_{a.nodes}"
+        vm._run(case_dict(a.nodes, a.t_end, a.max_turn), out)
+        store(row_from(out))
+
+
+if __name__ == "__main__":
+    main()
