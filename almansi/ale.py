@@ -33,7 +33,9 @@ spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
 the surface bends so sharply that the polygon turns by more than that angle at a node.
 Away from gaps and sharp bends this is equal arc-length spacing, so the tips of an
 elongated particle keep their resolution; near a closing gap the nodes gather into it.
-Edges stay straight: a midpoint moves with the mean of its two vertices. Positions
+Edges stay straight: a midpoint moves with the mean of its two vertices (on curved
+surfaces, ``mesh.curved_surfaces``, a surface midpoint follows the cubic through its
+neighbouring vertices, almansi/curved.py). Positions
 follow the time scheme of the flow,
 
     a0 x^{n+1} + a1 x^n + a2 x^{n-1} = v_m^{n+1},
@@ -46,6 +48,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .curved import loop_area_rate, loop_flux
 from .gaps import surface_targets
 from .mesh import Mesh, signed_areas
 from .registry import SURFACE_NORMALS
@@ -175,7 +178,10 @@ class MeshMotion:
         between the neighbours of vertex i, n_i its normal), while the material flux through its
         straight edges is, exactly for P2 velocity, sum_e l_e n_e . (v_a + 4 v_ab + v_b)/6
         (zero when the solid is incompressible).  A uniform normal correction makes the
-        two agree, so the surface conserves the particle's area as the solid does.
+        two agree, so the surface conserves the particle's area as the solid does.  On
+        curved surfaces (``mesh.curved``) the same holds for the area of the quadratic
+        loop, whose midpoints follow the vertices, and the flux through its edges
+        (almansi/curved.py).
         """
         V = particle_mean_velocity(mesh, vel_nodes)
         targets = self._targets(mesh)
@@ -194,6 +200,15 @@ class MeshMotion:
                 nm = n
             un = np.sum((vel_nodes[s] - V[k]) * nm, 1)
             w = V[k] + un[:, None] * nm + slide
+            if mesh.curved:
+                # the curved loop: its area rate (midpoints following the vertices) and
+                # the flux through its quadratic edges, both linear in the velocities
+                M = mesh.nodes[mesh.surface_mid[k]]
+                flux = loop_flux(P, M, vel_nodes[s], vel_nodes[mesh.surface_mid[k]])
+                rate = loop_area_rate(P, w)
+                w += ((flux - rate) / loop_area_rate(P, n)) * n
+                out.append(w)
+                continue
             # area rate of the polygon: sum of half chord times the velocity along the
             # chord normal; a uniform normal correction matches it to the material flux
             flux = surface_flux(mesh, k, vel_nodes)

@@ -107,7 +107,10 @@ class MeshConfig:
     default of 10 degrees, at 64 nodes the option lets Ca = 0.65 run to a
     tank-treading state where it stopped at t = 7.4 and halves the lasting
     oscillation of D at Ca = 0.5; at 150 nodes it changes the steady D of the Ca
-    sweep by at most 0.06% (docs/stability.md)."""
+    sweep by at most 0.06% (docs/stability.md).  ``curved_surfaces`` makes the
+    particle surfaces quadratic: each surface edge's midpoint node sits on the cubic
+    through four neighbouring vertices and the triangles along the surface map
+    isoparametrically (almansi/curved.py; default off)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -122,6 +125,7 @@ class MeshConfig:
     gap_elements: float = field(default=4.0, metadata=_rule(ge=0.0))
     surface_max_turn: float = field(default=10.0, metadata=_rule(ge=0.0))
     min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
+    curved_surfaces: bool = False
 
 
 @dataclass(frozen=True)

@@ -206,7 +206,7 @@ def restore(case, snap: dict):
             raise CheckpointError(f"the checkpoint has {len(surfaces)} particle(s), the case "
                                   f"{len(case.particles)}")
         mesh = build_mesh(m["vertices"], m["triangles"], m["region"], surfaces,
-                          m["L"], m["H"], m["x0"])
+                          m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces)
         sim = Simulation(case, problem=build_problem(case, mesh))
         maxlen = int(snap["history.maxlen"])
         sim.history = deque((_unpack_state(f"history.{i}", snap)

@@ -1,8 +1,8 @@
 """Per-particle diagnostics at an output time.
 
 For particle k with surface polygon P_k: least-squares ellipse (center, a, b, phi,
-D = (a - b)/(a + b)), second-moment ellipse (D and phi), polygon area and its relative
-change 1 - A/A0, centroid and area-averaged velocity.  The centroid is reported wrapped
+D = (a - b)/(a + b)), second-moment ellipse (D and phi), area (of the polygon, or of
+the quadratic loop on curved surfaces) and its relative change 1 - A/A0, centroid and area-averaged velocity.  The centroid is reported wrapped
 into the period (``x`` in [0, L)) and unwrapped (``x_unwrapped``: continuous in time
 across the periodic ends, starting from the case's center).
 """
@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .ale import particle_mean_velocity
+from .curved import surface_area
 from .shape import fit_ellipse, moment_ellipse, polygon_area_centroid
 
 PARTICLE_COLUMNS = ("x", "x_unwrapped", "y", "u", "v", "a", "b", "phi", "D", "D_moment", "phi_moment",
@@ -28,7 +29,8 @@ def particle_diagnostics(mesh, vel_nodes, areas0, wraps=None) -> list[dict]:
     out = []
     for k, s in enumerate(mesh.surfaces):
         P = mesh.vertices[s]
-        A, c = polygon_area_centroid(P)
+        _, c = polygon_area_centroid(P)
+        A = surface_area(mesh, k)          # of the polygon, or of the curved surface
         f = fit_ellipse(P)
         mo = moment_ellipse(P)
         xu = c[0] + (0 if wraps is None else int(wraps[k])) * mesh.L

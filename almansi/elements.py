@@ -8,7 +8,10 @@ Local node order of a P2 triangle: vertices 0, 1, 2, then the midpoints of edges
          phi_3 = 4 l_0 l_1, phi_4 = 4 l_1 l_2, phi_5 = 4 l_2 l_0   (midpoints)
 
 On a straight (affine) triangle grad l_i is constant, so gradients are
-grad phi = sum_k (d phi / d l_k) grad l_k with one Jacobian per element.
+grad phi = sum_k (d phi / d l_k) grad l_k with one Jacobian per element.  A triangle
+with a curved edge (a particle surface with ``mesh.curved_surfaces``) is mapped
+isoparametrically, x(l) = sum_i x_i phi_i(l) over its six P2 nodes, with one Jacobian
+per quadrature point (:func:`iso_gradients`).
 """
 from __future__ import annotations
 
@@ -66,3 +69,49 @@ def p2_gradients(dbary_q, gl, g):
     for i in range(6):
         g[i, 0] = dbary_q[i, 0] * gl[0, 0] + dbary_q[i, 1] * gl[1, 0] + dbary_q[i, 2] * gl[2, 0]
         g[i, 1] = dbary_q[i, 0] * gl[0, 1] + dbary_q[i, 1] * gl[1, 1] + dbary_q[i, 2] * gl[2, 1]
+
+
+@njit(cache=True, inline="always")
+def element_nodes(x, y, bulge_e, xe, ye):
+    """The six P2 node coordinates ``xe, ye (6,)`` of a triangle with vertex coordinates
+    ``x, y (3,)`` whose midpoints lie ``bulge_e (3, 2)`` off the centres of edges
+    (0,1), (1,2), (2,0) (zero: a straight triangle)."""
+    for k in range(3):
+        xe[k] = x[k]
+        ye[k] = y[k]
+    for j in range(3):
+        a = P2_EDGES[j, 0]
+        b = P2_EDGES[j, 1]
+        xe[3 + j] = 0.5 * (x[a] + x[b]) + bulge_e[j, 0]
+        ye[3 + j] = 0.5 * (y[a] + y[b]) + bulge_e[j, 1]
+
+
+@njit(cache=True, inline="always")
+def iso_gradients(dbary_q, xe, ye, g):
+    """Physical P2 gradients ``g (6, 2)`` at one point of an isoparametric (curved) P2
+    triangle with node coordinates ``xe, ye (6,)``; ``dbary_q (6, 3)`` the barycentric
+    derivatives there.  Returns det(J) / 2, the area weight of the point (the area of a
+    straight triangle).
+
+    With reference coordinates (s, t) = (l_1, l_2), l_0 = 1 - s - t:
+    d phi / ds = d phi / dl_1 - d phi / dl_0, d phi / dt = d phi / dl_2 - d phi / dl_0,
+    J = [[x_s, x_t], [y_s, y_t]] and grad phi = J^-T (phi_s, phi_t)."""
+    xs = 0.0
+    xt = 0.0
+    ys = 0.0
+    yt = 0.0
+    for i in range(6):
+        ds = dbary_q[i, 1] - dbary_q[i, 0]
+        dt = dbary_q[i, 2] - dbary_q[i, 0]
+        xs += xe[i] * ds
+        xt += xe[i] * dt
+        ys += ye[i] * ds
+        yt += ye[i] * dt
+    det = xs * yt - xt * ys
+    inv = 1.0 / det
+    for i in range(6):
+        ds = dbary_q[i, 1] - dbary_q[i, 0]
+        dt = dbary_q[i, 2] - dbary_q[i, 0]
+        g[i, 0] = (yt * ds - ys * dt) * inv
+        g[i, 1] = (xs * dt - xt * ds) * inv
+    return 0.5 * det

@@ -34,6 +34,7 @@ _DPHI5 = p2_dbary(BARY5)       # (7, 6, 3)
 _BARY2, _W2 = triangle_rule(2)
 _RULE2 = (_BARY2, _W2, p2_values(_BARY2), p2_dbary(_BARY2))
 _RULE5 = (BARY5, W5, _PHI5, _DPHI5)
+_NO_BULGE = np.zeros((0, 3, 2))
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,7 +149,18 @@ class FlowProblem:
                 self._det_sign = -1.0 if s.lower == 1.0 else 1.0
         self.pattern = build_pattern(self.n, blocks)
         self.mu = visc[mesh.region]                                     # (n_t,)
-        self._fluid_rule = _RULE2 if (self.Re == 0 and force is None) else _RULE5
+        # curved surfaces: (triangle, local edge, index into the concatenated surface
+        # midpoints) of every triangle edge on a particle surface
+        self._curved_edges = None
+        if mesh.curved and mesh.n_particles:
+            mids = np.concatenate(mesh.surface_mid)
+            where = np.full(mesh.nodes.shape[0], -1, dtype=np.int64)
+            where[mids] = np.arange(mids.size)
+            t, j = np.nonzero(where[mesh.cells[:, 3:]] >= 0)
+            self._curved_edges = (t, j, where[mesh.cells[t, 3 + j]])
+        # the degree-2 rule is exact for the Stokes terms on straight triangles only
+        self._fluid_rule = (_RULE2 if (self.Re == 0 and force is None and not mesh.curved)
+                            else _RULE5)
         self.wall_velocity = wall_velocity
         self.force = force
         # Dirichlet rows: both components on both walls, and one pinned fluid pressure
@@ -231,6 +243,21 @@ class FlowProblem:
         return np.ascontiguousarray(f.reshape(xq.shape))
 
     # ---------------------------------------------------------------- assembly
+    def element_bulges(self, vertices) -> np.ndarray:
+        """Offsets of the midpoint nodes from the edge centres, ``(n_t, 3, 2)``, on
+        the geometry ``vertices``; ``(0, 3, 2)`` when every triangle is straight."""
+        if self._curved_edges is None:
+            return _NO_BULGE
+        from .curved import surface_midpoints
+        m = self.mesh
+        t, j, idx = self._curved_edges
+        mid = np.vstack([surface_midpoints(vertices[s]) for s in m.surfaces])
+        a = m.triangles[t, j]
+        b = m.triangles[t, (j + 1) % 3]
+        bulge = np.zeros((m.n_triangles, 3, 2))
+        bulge[t, j] = mid[idx] - 0.5 * (vertices[a] + vertices[b])
+        return bulge
+
     def assemble(self, U, t, a0=0.0, hist=None, mesh_velocity=None, inertia=None,
                  force_q=None, vertices=None, jacobian=True):
         """Residual and Jacobian at U.  ``du/dt ~ a0 U + hist`` (also for the stress).
@@ -249,21 +276,28 @@ class FlowProblem:
         R = np.zeros(self.n)
         fq = self.force_at_quadrature(t) if force_q is None else force_q
         rule = self._fluid_rule if not inertia else _RULE5
-        assemble_flow(verts, m.triangles, self.dofs.edofs, self.mu, U, hist, wm,
+        bulge = self.element_bulges(verts)
+        sbulge = bulge                                                  # (n_s, 3, 2) solid
+        if bulge.shape[0] and self.solid is not None:
+            sbulge = np.ascontiguousarray(bulge[self.stress.tris])
+        assemble_flow(verts, m.triangles, bulge, self.dofs.edofs, self.mu, U, hist, wm,
                       fq, self.Re, float(a0), bool(inertia), *rule,
                       self.pattern.maps[0], data, R, jac)
         if self.solid is not None:
-            assemble_solid(verts, self._solid_tris, self.stress.sdofs, self._ca,
+            assemble_solid(verts, self._solid_tris, sbulge, self.stress.sdofs, self._ca,
                            self.solid.lower, self.solid.upper, U, hist, wm, float(a0),
                            W5, _PHI5, _DPHI5, self.pattern.maps[1], data, R, jac,
                            float(self.solid.supg), self._det_sign)
             if self.solid.surface_term:
+                if bulge.shape[0]:
+                    raise ValueError("solver.surface_term is not available with "
+                                     "mesh.curved_surfaces")
                 assemble_surface(verts, self._solid_tris, self.stress.sdofs, self._ca,
                                  self._edge_tri, self._edge_loc, U, wm, GAUSS_S, GAUSS_W,
                                  self.pattern.maps[1], data, R, jac, self._det_sign != 0.0)
             if self.solid.cip > 0:
-                assemble_stress_jumps(verts, self._solid_tris, self.stress.sdofs, self._ca,
-                                      self._pair_tri, self._pair_loc, U, wm,
+                assemble_stress_jumps(verts, self._solid_tris, sbulge, self.stress.sdofs,
+                                      self._ca, self._pair_tri, self._pair_loc, U, wm,
                                       float(self.solid.cip), GAUSS_S, GAUSS_W,
                                       self.pattern.maps[2], data, R, jac,
                                       self._det_sign != 0.0)

@@ -1,7 +1,8 @@
 """The mesh: a frozen bundle of plain arrays, never changed in place.
 
-A :class:`Mesh` holds the straight-sided triangulation of the periodic channel
-``[x0, x0 + L] x [0, H]`` and everything derived from it once:
+A :class:`Mesh` holds the triangulation of the periodic channel
+``[x0, x0 + L] x [0, H]`` (straight-sided, or with quadratic particle surfaces when
+``curved``: :mod:`almansi.curved`) and everything derived from it once:
 
 * P2 nodes (vertices, then edge midpoints) and the ``(n_t, 6)`` P2 connectivity;
 * periodic identification: nodes on ``x = x0 + L`` are the same unknowns as their
@@ -47,6 +48,8 @@ class Mesh:
     wall_top: np.ndarray = field(default=None)     # P2 nodes on y = H
     surface_mid: tuple = ()                        # per particle: (n_s,) P2 midpoint node
                                                    # of surface edge (s_i, s_{i+1})
+    curved: bool = False                           # surface midpoints on the cubic through
+                                                   # the vertices (almansi.curved)
 
     @property
     def n_particles(self) -> int:
@@ -60,8 +63,27 @@ class Mesh:
         """The same topology on moved vertices (ALE): a new mesh sharing every
         topological array.  Periodic and wall nodes must not have left their lines."""
         v = np.ascontiguousarray(vertices, dtype=np.float64)
-        mid = 0.5 * (v[self.edges[:, 0]] + v[self.edges[:, 1]])
-        return replace(self, vertices=v, nodes=np.vstack([v, mid]))
+        return replace(self, vertices=v, nodes=_p2_nodes(v, self.edges, self.surfaces,
+                                                         self.surface_mid, self.curved))
+
+    def with_curved(self, curved: bool) -> "Mesh":
+        """The same mesh with curved (True) or straight (False) particle surfaces."""
+        if bool(curved) == self.curved:
+            return self
+        return replace(self, curved=bool(curved),
+                       nodes=_p2_nodes(self.vertices, self.edges, self.surfaces,
+                                       self.surface_mid, bool(curved)))
+
+
+def _p2_nodes(v, edges, surfaces, surface_mid, curved):
+    """P2 node positions ``(n_v + n_e, 2)``: vertices, then edge midpoints (the chord
+    centres, or on the curved surfaces the points of :func:`almansi.curved.surface_midpoints`)."""
+    nodes = np.vstack([v, 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])])
+    if curved:
+        from .curved import surface_midpoints
+        for s, mid in zip(surfaces, surface_mid):
+            nodes[mid] = surface_midpoints(v[s])
+    return nodes
 
 
 def _unique_edges(triangles: np.ndarray, n_v: int):
@@ -91,8 +113,9 @@ def _periodic_master(nodes: np.ndarray, x0: float, L: float, tol: float) -> np.n
     return master
 
 
-def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
-    """Derive P2 topology, periodic DOF maps and tags from a plain triangulation."""
+def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False) -> Mesh:
+    """Derive P2 topology, periodic DOF maps and tags from a plain triangulation;
+    ``curved``: quadratic particle surfaces (:mod:`almansi.curved`)."""
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     triangles = np.ascontiguousarray(triangles, dtype=np.int64)
     region = np.ascontiguousarray(region, dtype=np.int64)
@@ -122,6 +145,8 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
         surface_mid.append(n_v + pos)
     wall_bottom = np.flatnonzero(np.abs(nodes[:, 1]) < tol)
     wall_top = np.flatnonzero(np.abs(nodes[:, 1] - H) < tol)
+    if curved:
+        nodes = _p2_nodes(vertices, edges, surfaces, surface_mid, True)
     return Mesh(vertices=vertices, triangles=triangles, region=region,
                 surfaces=tuple(np.asarray(s, dtype=np.int64) for s in surfaces),
                 L=float(L), H=float(H), x0=float(x0), nodes=nodes, cells=cells, edges=edges,
@@ -129,7 +154,8 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0) -> Mesh:
                 p_cells=p_cells.astype(np.int64), n_p=int(pkeys.size),
                 p_region=(pkeys % n_regions).astype(np.int64),
                 p_vertex=(pkeys // n_regions).astype(np.int64),
-                wall_bottom=wall_bottom, wall_top=wall_top, surface_mid=tuple(surface_mid))
+                wall_bottom=wall_bottom, wall_top=wall_top, surface_mid=tuple(surface_mid),
+                curved=bool(curved))
 
 
 def signed_areas(mesh_or_vertices, triangles=None) -> np.ndarray:

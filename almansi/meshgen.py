@@ -207,7 +207,7 @@ def case_mesh(case) -> Mesh:
     pts, _ = wrap_into([s.points for s in case_shapes(case)], x0, c.L)
     return channel_mesh(c.L, c.H, [ParticleShape(P) for P in pts], far_size=m.far_size,
                         grading=m.grading, wall_size=m.wall_size, x0=x0,
-                        gap_elements=m.gap_elements)
+                        gap_elements=m.gap_elements).with_curved(m.curved_surfaces)
 
 
 def perturb_interior(mesh: Mesh, fraction: float, seed: int = 0) -> Mesh:

@@ -165,7 +165,7 @@ def remesh(problem: FlowProblem, state, far_size: float, grading: float,
         for sn, s in zip(new.surfaces, shapes):
             v[sn] = s.points
         new = build_mesh(v, new.triangles, new.region, new.surfaces, new.L, new.H, new.x0)
-    return new
+    return new.with_curved(mesh.curved)
 
 
 # ---------------------------------------------------------------------- helpers

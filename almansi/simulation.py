@@ -56,6 +56,7 @@ from .probes import probe
 from .progress import Progress
 from .rundir import CHECKPOINT, KNOWN_OUTPUTS, RESOLVED_CASE, RUN_LOG, TIMESERIES, \
     RunDirectory, truncate_timeseries
+from .curved import surface_area
 from .shape import polygon_area_centroid
 from .gaps import (choose_cut, cut_clearance, polygon_overlap, surface_targets,
                    thinnest_gaps)
@@ -136,7 +137,7 @@ class Simulation:
         if case.channel.initial_flow == "shear":
             self.state = self._sheared(self.state)
         mesh = self.problem.mesh
-        self.areas0 = [polygon_area_centroid(mesh.vertices[s])[0] for s in mesh.surfaces]
+        self.areas0 = [surface_area(mesh, k) for k in range(mesh.n_particles)]
         self.dt = case.time.dt
         self.history = deque([self.state], maxlen=3)
         self.rejected = 0

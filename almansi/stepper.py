@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .ale import MeshMotion, node_velocity
+from .curved import folded_elements
 from .flow import FlowProblem
 from .mesh import signed_areas
 from .newton import NewtonFailure, NewtonSolver
@@ -94,8 +95,17 @@ class Stepper:
         """Velocity at every P2 node, ``(n_n, 2)``."""
         return np.stack([U[self._vel_slots[0]], U[self._vel_slots[1]]], axis=1)
 
-    def _mesh_velocity_vector(self, w_vertices, mesh):
+    def _mesh_velocity_vector(self, w_vertices, mesh, levels=None, coeffs=None):
+        """The mesh velocity in the velocity slots of an unknown vector.  Midpoints
+        move with the mean of their vertices; on curved surfaces a surface midpoint is a
+        function of the vertices, and its velocity is the scheme's derivative
+        ``a0 x(X^{n+1}) + a1 x(X^n) + a2 x(X^{n-1})`` of its positions at the time
+        ``levels`` (X^{n+1}, X^n, X^{n-1}) with ``coeffs`` (a0, a1, a2)."""
         wn = node_velocity(mesh, w_vertices)
+        if mesh.curved and levels is not None:
+            mids = np.concatenate(mesh.surface_mid)
+            wn[mids] = sum(a * mesh.with_vertices(X).nodes[mids]
+                           for a, X in zip(coeffs, levels))
         Wm = np.zeros(self.problem.n)
         Wm[self._vel_slots[0]] = wn[:, 0]
         Wm[self._vel_slots[1]] = wn[:, 1]
@@ -138,13 +148,14 @@ class Stepper:
                 def assemble(V, jac=True):
                     X, w = positions(V, geo["X"])
                     geo["X"] = X
-                    return prob.assemble(V, t_new, a0, hist, self._mesh_velocity_vector(w, topo),
-                                         vertices=X, jacobian=jac)
+                    Wm = self._mesh_velocity_vector(w, topo, (X, Xn, Xp), (a0, a1, a2))
+                    return prob.assemble(V, t_new, a0, hist, Wm, vertices=X, jacobian=jac)
             else:
                 X_pred = (self._extrapolate(state, dt, state.X, state.X_prev)
                           if X_guess is None else X_guess)
                 geo = {"X": X_pred}
-                Wm = self._mesh_velocity_vector(a0 * X_pred + a1 * Xn + a2 * Xp, topo)
+                Wm = self._mesh_velocity_vector(a0 * X_pred + a1 * Xn + a2 * Xp, topo,
+                                                (X_pred, Xn, Xp), (a0, a1, a2))
                 assemble = lambda V, jac=True: prob.assemble(V, t_new, a0, hist, Wm,
                                                              vertices=X_pred, jacobian=jac)
         try:
@@ -156,6 +167,9 @@ class Stepper:
             X_new, _ = positions(U, geo["X"])
             if np.any(signed_areas(X_new, topo.triangles) <= 0):
                 raise StepRejected(f"the mesh inverts at t = {t_new:.6g} (dt = {dt:.3g})")
+            if topo.curved and folded_elements(topo, X_new):
+                raise StepRejected(f"a curved surface triangle folds at t = {t_new:.6g} "
+                                   f"(dt = {dt:.3g})")
         new = State(t=t_new, step=state.step + 1, U=U, X=X_new, U_prev=state.U,
                     X_prev=state.X, dt_prev=dt)
         return new, StepInfo(dt, stats.iterations, self.newton.total_factorizations - f0)

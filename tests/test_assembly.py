@@ -20,7 +20,8 @@ def _raw(mesh, U, mu=None, Re=0.0, a0=0.0, hist=None, Wm=None, inertia=False, ke
     R = np.zeros(dofs.n)
     z = np.zeros(dofs.n)
     mu = np.ones(mesh.n_triangles) if mu is None else mu
-    (kernel or assemble_flow)(mesh.vertices, mesh.triangles, dofs.edofs, mu, U,
+    (kernel or assemble_flow)(mesh.vertices, mesh.triangles, np.zeros((0, 3, 2)), dofs.edofs,
+                              mu, U,
                               z if hist is None else hist, z if Wm is None else Wm,
                               np.zeros((0, W5.size, 2)), Re, a0, inertia, BARY5, W5,
                               _PHI5, _DPHI5, pat.maps[0], data, R, True)

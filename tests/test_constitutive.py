@@ -57,9 +57,9 @@ def _shear_run(mesh, name, n_steps, t_end=1.0, scheme_name="bdf2", constrained=F
             U[tau_rows] = tau_new
             data = np.zeros(pat.nnz)
             R = np.zeros(n)
-            assemble_solid(mesh.vertices, tris, sd.sdofs, ca, lw.lower, lw.upper, U, hist,
-                           zero, a0, W5, _PHI5, _DPHI5, pat.maps[0], data, R, True, 0.0,
-                           det_sign)
+            assemble_solid(mesh.vertices, tris, np.zeros((0, 3, 2)), sd.sdofs, ca, lw.lower,
+                           lw.upper, U, hist, zero, a0, W5, _PHI5, _DPHI5, pat.maps[0], data,
+                           R, True, 0.0, det_sign)
             A = pat.matrix(data)[tau_rows][:, tau_rows]
             tau_new = tau_new - spla.spsolve(A.tocsc(), R[tau_rows])
         tau_prev, tau_now, dt_prev = tau_now, tau_new, dt

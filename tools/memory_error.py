@@ -57,6 +57,13 @@ VARIANTS = {
     "finer interior": ("far size 0.25, grading 0.05: the surface unchanged, about 1.6x "
                        "the solid triangles", {"mesh": {"far_size": 0.25, "grading": 0.05}}),
     "1.5x surface nodes": ("1.5x the surface nodes, far size unchanged", {"nodes": 1.5}),
+    "curved surfaces": ("quadratic surface edges, isoparametric triangles along them",
+                        {"mesh": {"curved_surfaces": True}}),
+    "curved, 1.5x nodes": ("curved surfaces and 1.5x the surface nodes",
+                           {"nodes": 1.5, "mesh": {"curved_surfaces": True}}),
+    "Ca 0.5": ("Ca = 0.5 (sharper tips)", {"flow": {"Ca": 0.5}}),
+    "Ca 0.5, curved": ("Ca = 0.5 on curved surfaces",
+                       {"flow": {"Ca": 0.5}, "mesh": {"curved_surfaces": True}}),
 }
 T_RUN, T_STOP, T_REST, WINDOW = 30.0, 15.0, 25.0, 5.0
 

@@ -16,17 +16,19 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..elements import affine_geometry, p2_gradients
+from ..elements import affine_geometry, element_nodes, iso_gradients, p2_gradients
 
 N_LOC = 15
 
 
 @njit(cache=True)
-def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
+def assemble_flow(vertices, triangles, bulge, edofs, mu, U, Hist, Wm, force,
                   Re, a0, inertia, bary, wq, phi, dphi, bmap, data, res, want_jac):
     """Add the flow residual and Jacobian of every element.
 
-    vertices (n_v, 2); triangles (n_t, 3); edofs (n_t, 15) global DOFs;
+    vertices (n_v, 2); triangles (n_t, 3); bulge (n_t, 3, 2) offsets of the midpoint
+    nodes from the edge centres (isoparametric where nonzero), or (0, 3, 2) when every
+    triangle is straight; edofs (n_t, 15) global DOFs;
     mu (n_t,); U, Hist, Wm (N,) current unknowns, time history h, mesh velocity
     (velocity slots used); force (n_t, n_q, 2) or (0, n_q, 2) for none;
     bary (n_q, 3), wq (n_q,), phi (n_q, 6) P2 values, dphi (n_q, 6, 3) P2 barycentric
@@ -38,8 +40,11 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
     has_force = force.shape[0] > 0
     x = np.empty(3)
     y = np.empty(3)
+    xe = np.empty(6)
+    ye = np.empty(6)
     gl = np.empty((3, 2))
     g = np.empty((6, 2))
+    has_bulge = bulge.shape[0] > 0
     Ke = np.empty((N_LOC, N_LOC))
     Fe = np.empty(N_LOC)
     ue = np.empty((2, 6))
@@ -51,6 +56,11 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
             x[k] = vertices[triangles[e, k], 0]
             y[k] = vertices[triangles[e, k], 1]
         area = affine_geometry(x, y, gl)
+        curved = has_bulge and (bulge[e, 0, 0] != 0.0 or bulge[e, 0, 1] != 0.0
+                                or bulge[e, 1, 0] != 0.0 or bulge[e, 1, 1] != 0.0
+                                or bulge[e, 2, 0] != 0.0 or bulge[e, 2, 1] != 0.0)
+        if curved:
+            element_nodes(x, y, bulge[e], xe, ye)
         for i in range(6):
             ue[0, i] = U[edofs[e, i]]
             ue[1, i] = U[edofs[e, 6 + i]]
@@ -64,8 +74,11 @@ def assemble_flow(vertices, triangles, edofs, mu, U, Hist, Wm, force,
         Fe[:] = 0.0
         m = mu[e]
         for q in range(n_q):
-            p2_gradients(dphi[q], gl, g)
-            dA = wq[q] * area
+            if curved:
+                dA = wq[q] * iso_gradients(dphi[q], xe, ye, g)
+            else:
+                p2_gradients(dphi[q], gl, g)
+                dA = wq[q] * area
             # fields at the point
             u0 = 0.0
             u1 = 0.0

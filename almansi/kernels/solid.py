@@ -43,17 +43,18 @@ import numpy as np
 from numba import njit
 
 from ..constitutive import objective_terms
-from ..elements import affine_geometry, p2_gradients
+from ..elements import affine_geometry, element_nodes, iso_gradients, p2_gradients
 
 N_LOC = 30
 
 
 @njit(cache=True)
-def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0,
+def assemble_solid(vertices, triangles, bulge, sdofs, ca, lower, upper, U, Hist, Wm, a0,
                    wq, phi, dphi, smap, data, res, want_jac, supg, det_sign):
     """Add the solid terms of every solid triangle.
 
-    vertices (n_v, 2); triangles (n_s, 3) the solid triangles; sdofs (n_s, 30) global
+    vertices (n_v, 2); triangles (n_s, 3) the solid triangles; bulge (n_s, 3, 2) their
+    midpoint offsets from the edge centres or (0, 3, 2) (see kernels/flow.py); sdofs (n_s, 30) global
     DOFs; ca (n_s,) capillary number; lower, upper: law weights; U, Hist (N,) unknowns
     and stress history h; Wm (N,) mesh velocity in the velocity slots; wq (n_q,),
     phi (n_q, 6), dphi (n_q, 6, 3); smap (n_s, 30, 30) CSR positions; data, res added to
@@ -63,8 +64,11 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
     n_q = wq.shape[0]
     x = np.empty(3)
     y = np.empty(3)
+    xe = np.empty(6)
+    ye = np.empty(6)
     gl = np.empty((3, 2))
     g = np.empty((6, 2))
+    has_bulge = bulge.shape[0] > 0
     Ke = np.empty((N_LOC, N_LOC))
     Fe = np.empty(N_LOC)
     ue = np.empty((2, 6))
@@ -83,6 +87,11 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
             y[k] = vertices[triangles[e, k], 1]
         area = affine_geometry(x, y, gl)
         h_e = 0.5 * np.sqrt(2.0 * abs(area))       # element size over the P2 degree
+        curved = has_bulge and (bulge[e, 0, 0] != 0.0 or bulge[e, 0, 1] != 0.0
+                                or bulge[e, 1, 0] != 0.0 or bulge[e, 1, 1] != 0.0
+                                or bulge[e, 2, 0] != 0.0 or bulge[e, 2, 1] != 0.0)
+        if curved:
+            element_nodes(x, y, bulge[e], xe, ye)
         for i in range(6):
             for c in range(2):
                 d = sdofs[e, 6 * c + i]
@@ -96,8 +105,11 @@ def assemble_solid(vertices, triangles, sdofs, ca, lower, upper, U, Hist, Wm, a0
         Fe[:] = 0.0
         Ca = ca[e]
         for q in range(n_q):
-            p2_gradients(dphi[q], gl, g)
-            dA = wq[q] * area
+            if curved:
+                dA = wq[q] * iso_gradients(dphi[q], xe, ye, g)
+            else:
+                p2_gradients(dphi[q], gl, g)
+                dA = wq[q] * area
             c0 = 0.0
             c1 = 0.0
             L00 = 0.0

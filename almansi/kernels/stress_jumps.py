@@ -24,34 +24,43 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..elements import P2_EDGES, affine_geometry
+from ..elements import P2_EDGES, affine_geometry, element_nodes, iso_gradients
 from .surface import stress_row
 
 N_PATCH = 36
 
 
 @njit(cache=True, inline="always")
-def _p2_grad_at(bary, gl, g):
-    """P2 gradients ``g (6, 2)`` at barycentric point ``bary (3,)``."""
+def _p2_dbary_at(bary, db):
+    """Barycentric derivatives ``db (6, 3)`` of the P2 basis at ``bary (3,)``."""
     l0, l1, l2 = bary[0], bary[1], bary[2]
-    db = np.zeros((6, 3))
+    db[:, :] = 0.0
     db[0, 0] = 4 * l0 - 1
     db[1, 1] = 4 * l1 - 1
     db[2, 2] = 4 * l2 - 1
     db[3, 0], db[3, 1] = 4 * l1, 4 * l0
     db[4, 1], db[4, 2] = 4 * l2, 4 * l1
     db[5, 2], db[5, 0] = 4 * l0, 4 * l2
+
+
+@njit(cache=True, inline="always")
+def _p2_grad_at(bary, gl, g):
+    """P2 gradients ``g (6, 2)`` at barycentric point ``bary (3,)`` of a straight triangle."""
+    db = np.empty((6, 3))
+    _p2_dbary_at(bary, db)
     for i in range(6):
         g[i, 0] = db[i, 0] * gl[0, 0] + db[i, 1] * gl[1, 0] + db[i, 2] * gl[2, 0]
         g[i, 1] = db[i, 0] * gl[0, 1] + db[i, 1] * gl[1, 1] + db[i, 2] * gl[2, 1]
 
 
 @njit(cache=True)
-def assemble_stress_jumps(vertices, triangles, sdofs, ca, pair_tri, pair_loc, U, Wm,
+def assemble_stress_jumps(vertices, triangles, bulge, sdofs, ca, pair_tri, pair_loc, U, Wm,
                           gamma, gs, gw, pmap, data, res, want_jac, deviatoric_rows):
     """Add the CIP term of every interior solid edge.
 
-    vertices (n_v, 2); triangles (n_s, 3) solid triangles; sdofs (n_s, 30) their DOFs
+    vertices (n_v, 2); triangles (n_s, 3) solid triangles; bulge (n_s, 3, 2) their
+    midpoint offsets or (0, 3, 2) (kernels/flow.py; the edges penalized are interior,
+    hence straight, but a curved neighbour's gradient is isoparametric); sdofs (n_s, 30) their DOFs
     (vx, vy, tau); ca (n_s,); pair_tri (n_e, 2) the two solid triangles of each edge,
     pair_loc (n_e, 2) the edge's local number in each (0: nodes 0-1, 1: 1-2, 2: 2-0);
     U, Wm (N,); gamma the penalty coefficient; gs, gw (n_g,) a rule on [0, 1];
@@ -62,6 +71,11 @@ def assemble_stress_jumps(vertices, triangles, sdofs, ca, pair_tri, pair_loc, U,
     y = np.empty(3)
     gl = np.empty((2, 3, 2))
     g = np.empty((2, 6, 2))
+    xe = np.empty((2, 6))
+    ye = np.empty((2, 6))
+    curved = np.zeros(2, dtype=np.bool_)
+    db = np.empty((6, 3))
+    has_bulge = bulge.shape[0] > 0
     dn = np.empty((2, 6))          # normal derivative of each basis function, each side
     bary = np.empty(3)
     phi = np.empty(6)
@@ -85,6 +99,13 @@ def assemble_stress_jumps(vertices, triangles, sdofs, ca, pair_tri, pair_loc, U,
                 x[m] = vertices[triangles[t, m], 0]
                 y[m] = vertices[triangles[t, m], 1]
             affine_geometry(x, y, gl[side])
+            curved[side] = False
+            if has_bulge:
+                for j in range(3):
+                    if bulge[t, j, 0] != 0.0 or bulge[t, j, 1] != 0.0:
+                        curved[side] = True
+                if curved[side]:
+                    element_nodes(x, y, bulge[t], xe[side], ye[side])
         Ke[:, :] = 0.0
         Fe[:] = 0.0
         Ca = ca[t0]
@@ -99,7 +120,11 @@ def assemble_stress_jumps(vertices, triangles, sdofs, ca, pair_tri, pair_loc, U,
                         bary[m] = 1.0 - s
                     elif v == ib:
                         bary[m] = s
-                _p2_grad_at(bary, gl[side], g[side])
+                if curved[side]:
+                    _p2_dbary_at(bary, db)
+                    iso_gradients(db, xe[side], ye[side], g[side])
+                else:
+                    _p2_grad_at(bary, gl[side], g[side])
                 for i in range(6):
                     dn[side, i] = g[side, i, 0] * nx + g[side, i, 1] * ny
                 if side == 0:
