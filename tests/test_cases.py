@@ -11,7 +11,7 @@ from almansi.sweep import load_sweep
 
 ROOT = pathlib.Path(__file__).parents[1] / "cases"
 CASES = sorted(p.parent for p in ROOT.glob("*/case.toml"))
-SWEEPS = sorted(ROOT.glob("*/sweep.toml"))
+SWEEPS = sorted(ROOT.glob("*/sweep*.toml"))
 #: a coarse mesh, so that each case takes a second or two
 COARSE = ["mesh.surface_nodes=24", "mesh.far_size=2.0", "mesh.grading=0.5"]
 
@@ -35,7 +35,7 @@ def test_case_runs_a_few_steps(path, tmp_path):
         assert (tmp_path / "run" / "plots" / "snapshot.png").is_file()
 
 
-@pytest.mark.parametrize("path", SWEEPS, ids=[p.parent.name for p in SWEEPS])
+@pytest.mark.parametrize("path", SWEEPS, ids=[f"{p.parent.name}/{p.stem}" for p in SWEEPS])
 def test_sweep_file_is_valid(path):
     sweep = load_sweep(path)
     assert sweep.base == path.parent / "case.toml" and len(sweep.points) >= 4
@@ -56,7 +56,8 @@ def test_cases_exist():
     assert names >= {"quickstart", "couette_startup", "single_re0.5", "single_re0.125",
                      "single_re0.05", "table1", "recovery", "elastic_waves", "ca_sweep",
                      "two_particles", "re_sweep"}
-    assert {p.parent.name for p in SWEEPS} == {"ca_sweep", "re_sweep"}
+    assert {f"{p.parent.name}/{p.name}" for p in SWEEPS} == {
+        "ca_sweep/sweep.toml", "ca_sweep/sweep_constrained.toml", "re_sweep/sweep.toml"}
     assert [n for n, _ in shipped_cases()].count("quickstart") == 1
 
 
