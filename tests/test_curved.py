@@ -16,6 +16,8 @@ from tiny import tiny_case
 def _case(t_end, curved):
     d = tomllib.loads(tiny_case(t_end))
     d["mesh"]["curved_surfaces"] = curved
+    # the xx rows below are the transport rows of tau_xx only with the transported trace
+    d["solver"] = {"stress_trace": "transported"}
     return case_from_dict(d)
 
 
@@ -107,3 +109,14 @@ def test_a_fold_of_a_curved_triangle_is_detected():
     c = X[s].mean(0)
     X[s[0]] = c + 0.05 * (X[s[0]] - c)
     assert folded_elements(m, X) > 0
+
+
+def test_remesh_keeps_the_curved_surface():
+    """A remesh (forced by a strict angle threshold) rebuilds the mesh with curved
+    surfaces and projects the fields; the curved area stays conserved."""
+    d = tomllib.loads(tiny_case(3.0, mesh="remesh_min_angle = 24.0"))
+    d["mesh"]["curved_surfaces"] = True
+    sim = Simulation(case_from_dict(d))
+    sim.advance_to(3.0)
+    assert sim.remeshes >= 1 and sim.problem.mesh.curved
+    assert abs(sim.row(0.0)["p0_area_error"]) < 1e-5
