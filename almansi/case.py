@@ -490,6 +490,10 @@ def _check_consistency(case: Case) -> None:
     if case.time.dt_min > case.time.dt_max:
         raise CaseError(f"{src}: time.dt_min: must be <= time.dt_max ({case.time.dt_max!r}), "
                         f"got {case.time.dt_min!r}")
+    if case.mesh.curved_surfaces and case.solver.surface_term:
+        raise CaseError(f"{src}: solver.surface_term: not available with "
+                        "mesh.curved_surfaces = true (the surface term is written for "
+                        "straight edges)")
     H, L = case.channel.H, case.channel.L
     for i, (x, y) in enumerate(case.output.probes):
         if not (0.0 <= x <= L and 0.0 <= y <= H):

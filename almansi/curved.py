@@ -27,6 +27,10 @@ order, and so is that inflow.
 Areas and fluxes of the curved loop use 3-point Gauss-Legendre quadrature in s, exact
 for the quintic x^2 y' and so for the area (x x y') and for the P2 velocity flux
 v . (y', -x') (cubic).
+
+What stays straight: point location (probes, the projection at a remesh) uses the
+straight triangles, the ellipse fits and the centroid use the vertices, and a particle's
+mean velocity (which only translates the mesh) is that of the polygon.
 """
 from __future__ import annotations
 

@@ -2,8 +2,9 @@
 
 For particle k with surface polygon P_k: least-squares ellipse (center, a, b, phi,
 D = (a - b)/(a + b)), second-moment ellipse (D and phi), area (of the polygon, or of
-the quadratic loop on curved surfaces) and its relative change 1 - A/A0, centroid and area-averaged velocity.  The centroid is reported wrapped
-into the period (``x`` in [0, L)) and unwrapped (``x_unwrapped``: continuous in time
+the quadratic loop on curved surfaces) and its relative change 1 - A/A0, centroid and
+area-averaged velocity (both of the polygon).  The centroid is reported wrapped into
+the period (``x`` in [0, L)) and unwrapped (``x_unwrapped``: continuous in time
 across the periodic ends, starting from the case's center).
 """
 from __future__ import annotations

@@ -120,3 +120,12 @@ def test_remesh_keeps_the_curved_surface():
     sim.advance_to(3.0)
     assert sim.remeshes >= 1 and sim.problem.mesh.curved
     assert abs(sim.row(0.0)["p0_area_error"]) < 1e-5
+
+
+def test_curved_surfaces_refuse_the_surface_term():
+    from almansi.case import CaseError
+    d = tomllib.loads(tiny_case(0.1))
+    d["mesh"]["curved_surfaces"] = True
+    d["solver"] = {"surface_term": True}
+    with pytest.raises(CaseError, match="surface_term"):
+        case_from_dict(d)
