@@ -14,8 +14,9 @@ variants that each change one ingredient of the discretization:
     python tools/memory_error.py [--nodes 64] [--only NAME ...] [--write]
     python tools/memory_error.py --report      # the stored rows as a markdown table
 
-``--write`` stores the rows in docs/data/memory_error.json; the table and the reading of
-it are in docs/stability.md (ca).  Each run takes about a minute at 64 nodes on one core.
+``--write`` stores the rows in docs/data/memory_error.json (64 nodes) or
+docs/data/memory_error_<nodes>.json; the table and the reading of it are in
+docs/stability.md (ca).  Each run takes about a minute at 64 nodes on one core.
 """
 from __future__ import annotations
 
@@ -57,6 +58,7 @@ VARIANTS = {
     "finer interior": ("far size 0.25, grading 0.05: the surface unchanged, about 1.6x "
                        "the solid triangles", {"mesh": {"far_size": 0.25, "grading": 0.05}}),
     "1.5x surface nodes": ("1.5x the surface nodes, far size unchanged", {"nodes": 1.5}),
+    "2x surface nodes": ("2x the surface nodes, far size unchanged", {"nodes": 2.0}),
     "curved surfaces": ("quadratic surface edges, isoparametric triangles along them",
                         {"mesh": {"curved_surfaces": True}}),
     "curved, 1.5x nodes": ("curved surfaces and 1.5x the surface nodes",
@@ -123,6 +125,11 @@ def table(data: dict) -> str:
     return "\n".join(lines)
 
 
+def record_path(nodes: int) -> pathlib.Path:
+    """Where the rows of a base resolution are stored (64 nodes: memory_error.json)."""
+    return DATA if nodes == 64 else DATA.with_name(f"memory_error_{nodes}.json")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=64)
@@ -131,22 +138,25 @@ def main(argv=None):
     ap.add_argument("--write", action="store_true")
     ap.add_argument("--report", action="store_true", help="print the stored rows as a table")
     a = ap.parse_args(argv)
+    path = record_path(a.nodes)
     if a.report:
-        print(table(json.loads(DATA.read_text())))
+        print(table(json.loads(path.read_text())))
         return
     work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_memory_"))
-    stored = json.loads(DATA.read_text()) if a.write and DATA.exists() else {}
-    rows = {r["variant"]: r for r in stored.get("rows", []) if stored.get("nodes") == a.nodes}
     for name in a.only or VARIANTS:
-        rows[name] = one(name, a.nodes, work)
-        show(rows[name])
+        row = one(name, a.nodes, work)
+        show(row)
         if a.write:
-            DATA.parent.mkdir(parents=True, exist_ok=True)
-            DATA.write_text(json.dumps({"nodes": a.nodes, "command": "python tools/memory_error.py "
+            # re-read: another run of the tool may have stored rows meanwhile
+            stored = json.loads(path.read_text()) if path.exists() else {}
+            rows = {r["variant"]: r for r in stored.get("rows", [])
+                    if stored.get("nodes") == a.nodes}
+            rows[name] = row
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps({"nodes": a.nodes, "command": "python tools/memory_error.py "
                                         f"--nodes {a.nodes} --write",
                                         "rows": [rows[k] for k in VARIANTS if k in rows]},
                                        indent=1))
-
 
 if __name__ == "__main__":
     main()
