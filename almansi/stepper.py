@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .ale import MeshMotion, node_velocity
-from .curved import folded_elements
+from .curved import folded_elements, surface_midpoints
 from .flow import FlowProblem
 from .mesh import signed_areas
 from .newton import NewtonFailure, NewtonSolver
@@ -104,7 +104,7 @@ class Stepper:
         wn = node_velocity(mesh, w_vertices)
         if mesh.curved and levels is not None:
             mids = np.concatenate(mesh.surface_mid)
-            wn[mids] = sum(a * mesh.with_vertices(X).nodes[mids]
+            wn[mids] = sum(a * np.vstack([surface_midpoints(X[s]) for s in mesh.surfaces])
                            for a, X in zip(coeffs, levels))
         Wm = np.zeros(self.problem.n)
         Wm[self._vel_slots[0]] = wn[:, 0]

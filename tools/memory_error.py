@@ -66,6 +66,9 @@ VARIANTS = {
     "Ca 0.5": ("Ca = 0.5 (sharper tips)", {"flow": {"Ca": 0.5}}),
     "Ca 0.5, curved": ("Ca = 0.5 on curved surfaces",
                        {"flow": {"Ca": 0.5}, "mesh": {"curved_surfaces": True}}),
+    "Ca 0.5, 2x nodes": ("Ca = 0.5 with 2x the surface nodes", {"flow": {"Ca": 0.5}, "nodes": 2.0}),
+    "Ca 0.65, 2x nodes": ("Ca = 0.65 with 2x the surface nodes",
+                          {"flow": {"Ca": 0.65}, "nodes": 2.0}),
 }
 T_RUN, T_STOP, T_REST, WINDOW = 30.0, 15.0, 25.0, 5.0
 
