@@ -36,6 +36,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .elements import p2_dbary
+from .shape import polygon_area_centroid
+
 _GS = 0.5 + 0.5 * np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)])     # Gauss points on [0, 1]
 _GW = np.array([5.0, 8.0, 5.0]) / 18.0
 
@@ -98,7 +101,6 @@ def loop_area_rate(P: np.ndarray, w: np.ndarray, eps: float = 1e-6) -> float:
 
 def surface_area(mesh, k: int) -> float:
     """Area of particle ``k`` on ``mesh``: of the polygon, or of the curved loop."""
-    from .shape import polygon_area_centroid
     P = mesh.vertices[mesh.surfaces[k]]
     if not mesh.curved:
         return float(polygon_area_centroid(P)[0])
@@ -118,7 +120,6 @@ def folded_elements(mesh, vertices: np.ndarray) -> int:
     X = m.nodes[m.cells[hit]]                                      # (n_c, 6, 2)
     ref = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1],
                     [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5]], dtype=np.float64)
-    from .elements import p2_dbary
     d = p2_dbary(ref)                                              # (6 points, 6, 3)
     ds = d[:, :, 1] - d[:, :, 0]
     dt = d[:, :, 2] - d[:, :, 0]

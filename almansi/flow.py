@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .curved import surface_midpoints
 from .elements import p2_dbary, p2_values
 from .kernels.flow import assemble_flow
 from .kernels.solid import assemble_solid
@@ -248,7 +249,6 @@ class FlowProblem:
         the geometry ``vertices``; ``(0, 3, 2)`` when every triangle is straight."""
         if self._curved_edges is None:
             return _NO_BULGE
-        from .curved import surface_midpoints
         m = self.mesh
         t, j, idx = self._curved_edges
         mid = np.vstack([surface_midpoints(vertices[s]) for s in m.surfaces])

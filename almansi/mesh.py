@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .curved import surface_midpoints
 from .elements import P2_EDGES
 
 
@@ -80,7 +81,6 @@ def _p2_nodes(v, edges, surfaces, surface_mid, curved):
     centres, or on the curved surfaces the points of :func:`almansi.curved.surface_midpoints`)."""
     nodes = np.vstack([v, 0.5 * (v[edges[:, 0]] + v[edges[:, 1]])])
     if curved:
-        from .curved import surface_midpoints
         for s, mid in zip(surfaces, surface_mid):
             nodes[mid] = surface_midpoints(v[s])
     return nodes
