@@ -203,17 +203,17 @@ class MeshMotion:
             if mesh.curved:
                 # the curved loop: its area rate (midpoints following the vertices) and
                 # the flux through its quadratic edges, both linear in the velocities
-                M = mesh.nodes[mesh.surface_mid[k]]
-                flux = loop_flux(P, M, vel_nodes[s], vel_nodes[mesh.surface_mid[k]])
-                rate = loop_area_rate(P, w)
-                w += ((flux - rate) / loop_area_rate(P, n)) * n
-                out.append(w)
-                continue
-            # area rate of the polygon: sum of half chord times the velocity along the
-            # chord normal; a uniform normal correction matches it to the material flux
-            flux = surface_flux(mesh, k, vel_nodes)
-            rate = np.sum(half_chord * np.sum((w - V[k]) * n, 1))
-            w += ((flux - rate) / np.sum(half_chord)) * n
+                mid = mesh.surface_mid[k]
+                flux = loop_flux(P, mesh.nodes[mid], vel_nodes[s], vel_nodes[mid])
+                rate, per_normal = loop_area_rate(P, w), loop_area_rate(P, n)
+            else:
+                # area rate of the polygon: sum of half chord times the velocity along
+                # the chord normal
+                flux = surface_flux(mesh, k, vel_nodes)
+                rate = np.sum(half_chord * np.sum((w - V[k]) * n, 1))
+                per_normal = np.sum(half_chord)
+            # a uniform normal correction matches the area rate to the material flux
+            w += ((flux - rate) / per_normal) * n
             out.append(w)
         return np.vstack(out) if out else np.zeros((0, 2))
 

@@ -115,3 +115,15 @@ def iso_gradients(dbary_q, xe, ye, g):
         g[i, 0] = (yt * ds - ys * dt) * inv
         g[i, 1] = (xs * dt - xt * ds) * inv
     return 0.5 * det
+
+
+@njit(cache=True, inline="always")
+def is_curved(bulge, e):
+    """Whether triangle ``e`` has a curved edge: a nonzero midpoint offset in
+    ``bulge (n_t, 3, 2)`` (an empty ``(0, 3, 2)`` array: every triangle is straight)."""
+    if bulge.shape[0] == 0:
+        return False
+    for j in range(3):
+        if bulge[e, j, 0] != 0.0 or bulge[e, j, 1] != 0.0:
+            return True
+    return False

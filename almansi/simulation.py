@@ -45,6 +45,7 @@ from .checkpoint import CheckpointError, load as load_checkpoint, pack, restore,
     save as save_checkpoint, snapshot, state_time, unpack
 from .constitutive import admissible, law
 from .couette import startup
+from .curved import surface_area
 from .diagnostics import particle_columns, particle_diagnostics, surface_profiles
 from .flow import FlowProblem, Solid
 from .linsolve import make_solver
@@ -56,7 +57,6 @@ from .probes import probe
 from .progress import Progress
 from .rundir import CHECKPOINT, KNOWN_OUTPUTS, RESOLVED_CASE, RUN_LOG, TIMESERIES, \
     RunDirectory, truncate_timeseries
-from .curved import surface_area
 from .shape import polygon_area_centroid
 from .gaps import (choose_cut, cut_clearance, polygon_overlap, surface_targets,
                    thinnest_gaps)

@@ -16,7 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..elements import affine_geometry, element_nodes, iso_gradients, p2_gradients
+from ..elements import (affine_geometry, element_nodes, is_curved, iso_gradients,
+                        p2_gradients)
 
 N_LOC = 15
 
@@ -44,7 +45,6 @@ def assemble_flow(vertices, triangles, bulge, edofs, mu, U, Hist, Wm, force,
     ye = np.empty(6)
     gl = np.empty((3, 2))
     g = np.empty((6, 2))
-    has_bulge = bulge.shape[0] > 0
     Ke = np.empty((N_LOC, N_LOC))
     Fe = np.empty(N_LOC)
     ue = np.empty((2, 6))
@@ -56,9 +56,7 @@ def assemble_flow(vertices, triangles, bulge, edofs, mu, U, Hist, Wm, force,
             x[k] = vertices[triangles[e, k], 0]
             y[k] = vertices[triangles[e, k], 1]
         area = affine_geometry(x, y, gl)
-        curved = has_bulge and (bulge[e, 0, 0] != 0.0 or bulge[e, 0, 1] != 0.0
-                                or bulge[e, 1, 0] != 0.0 or bulge[e, 1, 1] != 0.0
-                                or bulge[e, 2, 0] != 0.0 or bulge[e, 2, 1] != 0.0)
+        curved = is_curved(bulge, e)
         if curved:
             element_nodes(x, y, bulge[e], xe, ye)
         for i in range(6):

@@ -43,7 +43,8 @@ import numpy as np
 from numba import njit
 
 from ..constitutive import objective_terms
-from ..elements import affine_geometry, element_nodes, iso_gradients, p2_gradients
+from ..elements import (affine_geometry, element_nodes, is_curved, iso_gradients,
+                        p2_gradients)
 
 N_LOC = 30
 
@@ -68,7 +69,6 @@ def assemble_solid(vertices, triangles, bulge, sdofs, ca, lower, upper, U, Hist,
     ye = np.empty(6)
     gl = np.empty((3, 2))
     g = np.empty((6, 2))
-    has_bulge = bulge.shape[0] > 0
     Ke = np.empty((N_LOC, N_LOC))
     Fe = np.empty(N_LOC)
     ue = np.empty((2, 6))
@@ -87,9 +87,7 @@ def assemble_solid(vertices, triangles, bulge, sdofs, ca, lower, upper, U, Hist,
             y[k] = vertices[triangles[e, k], 1]
         area = affine_geometry(x, y, gl)
         h_e = 0.5 * np.sqrt(2.0 * abs(area))       # element size over the P2 degree
-        curved = has_bulge and (bulge[e, 0, 0] != 0.0 or bulge[e, 0, 1] != 0.0
-                                or bulge[e, 1, 0] != 0.0 or bulge[e, 1, 1] != 0.0
-                                or bulge[e, 2, 0] != 0.0 or bulge[e, 2, 1] != 0.0)
+        curved = is_curved(bulge, e)
         if curved:
             element_nodes(x, y, bulge[e], xe, ye)
         for i in range(6):

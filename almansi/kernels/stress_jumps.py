@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..elements import P2_EDGES, affine_geometry, element_nodes, iso_gradients
+from ..elements import P2_EDGES, affine_geometry, element_nodes, is_curved, iso_gradients
 from .surface import stress_row
 
 N_PATCH = 36
@@ -75,7 +75,6 @@ def assemble_stress_jumps(vertices, triangles, bulge, sdofs, ca, pair_tri, pair_
     ye = np.empty((2, 6))
     curved = np.zeros(2, dtype=np.bool_)
     db = np.empty((6, 3))
-    has_bulge = bulge.shape[0] > 0
     dn = np.empty((2, 6))          # normal derivative of each basis function, each side
     bary = np.empty(3)
     phi = np.empty(6)
@@ -99,13 +98,9 @@ def assemble_stress_jumps(vertices, triangles, bulge, sdofs, ca, pair_tri, pair_
                 x[m] = vertices[triangles[t, m], 0]
                 y[m] = vertices[triangles[t, m], 1]
             affine_geometry(x, y, gl[side])
-            curved[side] = False
-            if has_bulge:
-                for j in range(3):
-                    if bulge[t, j, 0] != 0.0 or bulge[t, j, 1] != 0.0:
-                        curved[side] = True
-                if curved[side]:
-                    element_nodes(x, y, bulge[t], xe[side], ye[side])
+            curved[side] = is_curved(bulge, t)
+            if curved[side]:
+                element_nodes(x, y, bulge[t], xe[side], ye[side])
         Ke[:, :] = 0.0
         Fe[:] = 0.0
         Ca = ca[t0]
