@@ -45,7 +45,10 @@ The tests, what each measures and its criterion:
 ``ca``
     Ca = 0.02, 0.1, 0.2, 0.3, 0.5, 0.65, 0.8, 1.0, each to t = 30: outcome, D, phi, the
     D range over the last 5 time units.  Reports the largest Ca that is steady and what
-    the larger ones do.  PASS: every run clean, and steady or stopped with a SolverFailure.
+    the larger ones do.  PASS: every run clean (none writes a NaN), at least one Ca
+    steady, and every Ca up to the largest steady one steady; beyond it a run may end
+    in any clean way (completed unsteady, or stopped with a SolverFailure and its
+    message).  ``--workers N`` runs N of the cases at a time.
 ``re``
     Re = 50 and 100 at Ca = 0.2, starting in the developed shear flow, to t = 30, with the
     transported trace of the stress and, for a Re at which that is neither steady nor
@@ -96,10 +99,12 @@ The tests, what each measures and its criterion:
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
 import dataclasses
 import datetime
 import json
 import math
+import multiprocessing
 import pathlib
 import re as _re
 import sys
@@ -320,7 +325,9 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
     if name == "gap" and getattr(a, "configs", None):
         command += " --configs " + " ".join(a.configs)
     command += "".join(f" --set {s}" for s in SETTINGS) + (f" --tag {a.tag}" if a.tag else "")
-    return dict(test=name, command=command, nodes=a.nodes, mesh=mesh_keys(a.nodes),
+    mesh = apply_overrides({"mesh": mesh_keys(a.nodes)},
+                           [s for s in SETTINGS if s.startswith("mesh.")])["mesh"]
+    return dict(test=name, command=command, nodes=a.nodes, mesh=mesh,
                 settings=list(SETTINGS), tag=a.tag or "",
                 quick=a.quick, almansi_version=__version__,
                 date=datetime.date.today().isoformat(), criterion=criterion,
@@ -355,31 +362,61 @@ def workdir(a, name: str) -> pathlib.Path:
 CA_VALUES = (0.02, 0.1, 0.2, 0.3, 0.5, 0.65, 0.8, 1.0)
 
 
-def check_ca(a) -> dict:
-    T = a.times
-    rows = []
-    for ca in CA_VALUES:
-        d = with_keys(base_case(a.nodes, T["ca"]), flow={"Ca": ca})
-        o = run_case(d, workdir(a, "ca") / f"ca{ca:g}", f"Ca={ca:g}")
-        kind = classify(o, T["steady_window"])
-        per = periodicity(o.series["time"], o.series["p0_D"]) if kind == "unsteady" else None
-        row = dict(Ca=ca, outcome=kind, ok=o.clean and kind in ("steady", "failed"),
-                   D=o.final_D, phi=o.final_phi,
-                   D_range_rel=relative_range(o, T["steady_window"]),
-                   period=per["period"] if per else math.nan,
-                   max_area_error=float(np.max(np.abs(o.series["p0_area_error"])))
-                   if len(o.series.get("time", ())) else math.nan) | o.figures()
-        rows.append(row)
-        show(row, ("Ca", "outcome", "final_time", "D", "phi", "D_range_rel", "steps",
-                   "rejected", "wall_seconds", "nonfinite", "message"))
+CA_CRITERION = ("every run clean; at least one Ca steady (D range over the last {w:g} time "
+                "units < {tol:g} relative) and every Ca up to the largest steady one steady; "
+                "beyond it completed unsteady or stopped with a SolverFailure")
+
+
+def ca_verdict(rows: list) -> tuple[bool, float | None]:
+    """PASS or FAIL of the ca test from its rows, and the largest steady Ca.  Sets each
+    row's ``ok``: clean, and steady unless its Ca lies beyond the largest steady one."""
     steady = [r["Ca"] for r in rows if r["outcome"] == "steady"]
     largest = max(steady) if steady else None
+    for r in rows:
+        beyond = largest is not None and r["Ca"] > largest
+        r["ok"] = bool(r["clean"] and (r["outcome"] == "steady" or beyond))
+    return largest is not None and all(r["ok"] for r in rows), largest
+
+
+def ca_row(ca: float, a) -> dict:
+    """Run the ca test's case at one Ca and return its row."""
+    T = a.times
+    d = with_keys(base_case(a.nodes, T["ca"]), flow={"Ca": ca})
+    o = run_case(d, workdir(a, "ca") / f"ca{ca:g}", f"Ca={ca:g}")
+    kind = classify(o, T["steady_window"])
+    per = periodicity(o.series["time"], o.series["p0_D"]) if kind == "unsteady" else None
+    row = dict(Ca=ca, outcome=kind, D=o.final_D, phi=o.final_phi,
+               D_range_rel=relative_range(o, T["steady_window"]),
+               period=per["period"] if per else math.nan,
+               max_area_error=float(np.max(np.abs(o.series["p0_area_error"])))
+               if len(o.series.get("time", ())) else math.nan) | o.figures()
+    show(row, ("Ca", "outcome", "final_time", "D", "phi", "D_range_rel", "steps",
+               "rejected", "wall_seconds", "nonfinite", "message"))
+    return row
+
+
+def _ca_row_in_worker(ca: float, a, settings: list) -> dict:
+    SETTINGS[:] = settings
+    return ca_row(ca, a)
+
+
+def check_ca(a) -> dict:
+    T = a.times
+    if a.workers > 1:
+        # the largest Ca that runs long, and the smallest, first: the pool stays busy
+        order = sorted(CA_VALUES, key=lambda c: -abs(c - 0.6))
+        with concurrent.futures.ProcessPoolExecutor(
+                a.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = {ca: pool.submit(_ca_row_in_worker, ca, a, list(SETTINGS))
+                       for ca in order}
+            rows = [futures[ca].result() for ca in CA_VALUES]
+    else:
+        rows = [ca_row(ca, a) for ca in CA_VALUES]
+    passed, largest = ca_verdict(rows)
     beyond = [dict(Ca=r["Ca"], outcome=r["outcome"], final_time=r["final_time"],
                    message=r["message"]) for r in rows if largest is None or r["Ca"] > largest]
-    rec = record("ca", a, "every run clean, and steady (D range over the last "
-                 f"{T['steady_window']:g} time units < {STEADY_TOL:g} relative) or stopped "
-                 "with a SolverFailure", all(r["ok"] for r in rows), rows,
-                 t_end=T["ca"], largest_steady_ca=largest, beyond=beyond)
+    rec = record("ca", a, CA_CRITERION.format(w=T["steady_window"], tol=STEADY_TOL),
+                 passed, rows, t_end=T["ca"], largest_steady_ca=largest, beyond=beyond)
     print(f"  largest steady Ca: {largest}")
     return rec
 
@@ -863,9 +900,23 @@ def section(rec: dict) -> list[str]:
 NOTES = "<!-- notes: kept by tools/stress.py report -->"
 
 
+#: tagged records the report shows beside the untagged ones
+REPORTED_TAGS = {"ca": ("nodes300",)}
+
+
+def rejudge(rec: dict) -> dict:
+    """A stored record judged by the current criterion (the ca rule was restated to the
+    issue's wording after some records were made; the rows hold all it needs)."""
+    if rec["test"] == "ca" and not rec["quick"]:
+        rec["passed"], rec["largest_steady_ca"] = ca_verdict(rec["rows"])
+        rec["criterion"] = CA_CRITERION.format(w=STEADY_WINDOW, tol=STEADY_TOL)
+    return rec
+
+
 def report(_a=None) -> None:
-    recs = [json.loads(f.read_text()) for name in TESTS
-            if (f := record_path(name)).exists()]
+    recs = [rejudge(json.loads(f.read_text())) for name in TESTS
+            for tag in ("",) + REPORTED_TAGS.get(name, ())
+            if (f := record_path(name, tag)).exists()]
     lines = ["# Numerical stability: stress tests", "",
              "Written by `python tools/stress.py report` from docs/data/stress_*.json; "
              "what each test measures and its criterion are in the docstring of "
@@ -912,6 +963,8 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
                     help="change every case of the test (needs --tag)")
     ap.add_argument("--tag", default=None, help="name of the record made with --set")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="ca: run this many cases at a time (one process each)")
     a = ap.parse_args(argv)
     if a.settings and not a.tag:
         ap.error("--set needs --tag NAME (the record goes to stress_<test>_<NAME>.json)")
