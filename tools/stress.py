@@ -403,8 +403,9 @@ def _ca_row_in_worker(ca: float, a, settings: list) -> dict:
 def check_ca(a) -> dict:
     T = a.times
     if a.workers > 1:
-        # the largest Ca that runs long, and the smallest, first: the pool stays busy
-        order = sorted(CA_VALUES, key=lambda c: -abs(c - 0.6))
+        # the longest runs first (the largest Ca that still completes, about 0.6), so
+        # that the short ones fill the pool at the end
+        order = sorted(CA_VALUES, key=lambda c: abs(c - 0.6))
         with concurrent.futures.ProcessPoolExecutor(
                 a.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
             futures = {ca: pool.submit(_ca_row_in_worker, ca, a, list(SETTINGS))
