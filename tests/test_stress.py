@@ -9,7 +9,9 @@ nodes, far size 0.5, grading 0.3 (about 1000 triangles), unless a test says othe
 * moving the interior vertices of the initial mesh by up to 10% of their shortest edge
   changes D and phi by less than 0.5%;
 * two particles pushed together from a gap of 0.05 d never overlap, and the mesh keeps
-  at least 4 triangles across their gap at every step.
+  at least 4 triangles across their gap at every step;
+* the verdict of tools/stress.py's ca test: steady up to the largest steady Ca, any clean
+  end beyond it.
 """
 import json
 
@@ -207,3 +209,37 @@ def test_d_two_particles_pushed_together_never_overlap_and_keep_the_gap_resolved
     assert seen["overlap"] == 0
     assert gaps.min() < 0.04 and gaps.min() > case.mesh.min_gap      # squeezed, not touching
     assert min(seen["across"]) >= 4
+
+
+# ---------------------------------------------------------------------- the ca verdict
+def _stress_tool():
+    import importlib.util
+    import pathlib
+    import sys
+    path = pathlib.Path(__file__).resolve().parents[1] / "tools" / "stress.py"
+    spec = importlib.util.spec_from_file_location("stress_tool", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module          # its dataclasses look themselves up there
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("outcomes, passed, largest", [
+    # steady up to 0.3; beyond it completed unsteady, then stopped cleanly: PASS
+    ([("steady", True), ("steady", True), ("unsteady", True), ("failed", True)], True, 0.3),
+    ([("steady", True)] * 4, True, 1.0),
+    # nothing steady: FAIL, whatever else happens
+    ([("unsteady", True), ("periodic", True), ("failed", True), ("failed", True)], False, None),
+    # a Ca below the largest steady one is not steady: FAIL
+    ([("steady", True), ("unsteady", True), ("steady", True), ("failed", True)], False, 0.5),
+    # beyond the steady range, a run that is not clean (a NaN, a crash): FAIL
+    ([("steady", True), ("steady", True), ("unsteady", True), ("crashed", False)], False, 0.3),
+])
+def test_the_ca_verdict_is_steady_up_to_the_largest_steady_ca_and_clean_beyond(
+        outcomes, passed, largest):
+    tool = _stress_tool()
+    rows = [dict(Ca=ca, outcome=o, clean=c) for ca, (o, c) in zip((0.1, 0.3, 0.5, 1.0),
+                                                                 outcomes)]
+    assert tool.ca_verdict(rows) == (passed, largest)
+    beyond = [r for r in rows if largest is not None and r["Ca"] > largest]
+    assert all(r["ok"] == r["clean"] for r in beyond)
