@@ -110,7 +110,14 @@ class MeshConfig:
     sweep by at most 0.06% (docs/stability.md).  ``curved_surfaces`` makes the
     particle surfaces quadratic: each surface edge's midpoint node sits on the cubic
     through four neighbouring vertices and the triangles along the surface map
-    isoparametrically (almansi/curved.py; default off)."""
+    isoparametrically (almansi/curved.py; default off).  With ``startup_refine`` > 1
+    the run starts with that many times ``surface_nodes`` on every particle and, at the
+    first step that reaches ``startup_time``, remeshes with the surface nodes
+    redistributed at the case's count (the state projected as at any remesh): the
+    solid's stress is the only memory of its undeformed shape, and the error that the
+    start-up leaves in it (a rest shape that is no longer round) is carried round for
+    ever by the tank-treading material; it is set by the surface resolution of the
+    start-up (docs/stability.md)."""
 
     surface_nodes: int = field(default=100, metadata=_rule(ge=16))
     far_size: float = field(default=0.5, metadata=_rule(gt=0.0))
@@ -126,6 +133,8 @@ class MeshConfig:
     surface_max_turn: float = field(default=10.0, metadata=_rule(ge=0.0))
     min_gap: float = field(default=0.01, metadata=_rule(gt=0.0))
     curved_surfaces: bool = False
+    startup_refine: float = field(default=1.0, metadata=_rule(ge=1.0))
+    startup_time: float = field(default=5.0, metadata=_rule(gt=0.0))
 
 
 @dataclass(frozen=True)

@@ -221,6 +221,10 @@ def restore(case, snap: dict):
         stored = unpack("attr", snap, like=fresh)
         for name in Simulation.CHECKPOINT_ATTRS:
             setattr(sim, name, stored.get(name))
+        sim.startup_pending = bool(sim.startup_pending)
+        if sim.startup_pending:
+            # the surface spacing the mesh motion relaxes to is the start-up's
+            sim.stepper = sim._stepper()
         info = unpack("last_info", snap)
         sim.last_info = StepInfo(**info) if info else None
         if "motion.vertices" in snap and sim.stepper.motion is not None:

@@ -110,7 +110,8 @@ def plan_remesh(mesh: Mesh, base_spacing, gap_elements: float = 4.0,
     base_spacing : per particle, the surface node spacing away from gaps.
     gap_elements : elements across the thinnest gap (0: no gap refinement).
     cut_clearance : move the periodic cut when a surface node is closer than this.
-    resample : whether surfaces whose spacing has drifted are redistributed.
+    resample : whether surfaces whose spacing has drifted are redistributed (True), or
+        every surface ("all": at the end of a refined start-up).
     max_turn : largest turn of a surface polygon at a node (degrees) before its spacing
         is refined there (0: none; :func:`~almansi.gaps.surface_targets`).
     """
@@ -123,6 +124,8 @@ def plan_remesh(mesh: Mesh, base_spacing, gap_elements: float = 4.0,
         targets = surface_targets(polys, mesh.L, mesh.H, gap_elements, base_spacing, max_turn)
         for k, (P, h) in enumerate(zip(polys, targets)):
             bad, reason = spacing_needs_resample(P, h)
+            if resample == "all":
+                bad, reason = True, reason or "asked for"
             if bad:
                 polys[k] = resample_polygon(P, h, n_min=16)
                 kept[k] = False

@@ -120,15 +120,19 @@ class Simulation:
     #: Attributes saved in a checkpoint besides the mesh, the time levels, the last step's
     #: statistics and the solver state (see :mod:`almansi.checkpoint`): numbers, lists or
     #: arrays.  A new attribute that the time loop changes belongs here.
-    CHECKPOINT_ATTRS = ("dt", "rejected", "newton_iterations", "remeshes", "areas0", "wraps")
+    CHECKPOINT_ATTRS = ("dt", "rejected", "newton_iterations", "remeshes", "areas0", "wraps",
+                        "startup_pending")
 
     def __init__(self, case: Case, problem: FlowProblem | None = None):
         self.case = case
-        #: surface node spacing of each particle away from gaps
-        self.base_spacing = tuple(math.pi * p.diameter / case.mesh.surface_nodes
-                                  for p in case.particles)
+        #: the start-up runs on refined surfaces (mesh.startup_refine) and is not over
+        self.startup_pending = case.mesh.startup_refine > 1.0 and problem is None \
+            and bool(case.particles)
         self.diameters = np.array([p.diameter for p in case.particles])
-        self.problem = build_problem(case) if problem is None else problem
+        if problem is None:
+            problem = build_problem(case, case_mesh(self._startup_case())
+                                    if self.startup_pending else None)
+        self.problem = problem
         self.newton = NewtonSolver(linear_solver(case), tol=case.newton_tolerance(),
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self._stepper()
@@ -155,6 +159,31 @@ class Simulation:
         self.remesh_log: list[tuple[float, str]] = []
         #: triangle areas of the current mesh when it was made
         self._areas_made = signed_areas(self.problem.mesh)
+
+    @property
+    def surface_nodes(self) -> int:
+        """Surface nodes per particle (away from gaps) at this stage of the run."""
+        m = self.case.mesh
+        return int(round(m.surface_nodes * m.startup_refine)) if self.startup_pending \
+            else m.surface_nodes
+
+    @property
+    def base_spacing(self) -> tuple:
+        """Surface node spacing of each particle away from gaps, at this stage."""
+        return tuple(math.pi * p.diameter / self.surface_nodes for p in self.case.particles)
+
+    def _startup_case(self) -> Case:
+        """The case with the start-up's surface node count (for the first mesh)."""
+        return dataclasses.replace(self.case, mesh=dataclasses.replace(
+            self.case.mesh, surface_nodes=self.surface_nodes))
+
+    def end_startup(self) -> None:
+        """Leave the refined start-up: remesh with every surface redistributed at the
+        case's surface node count."""
+        n_fine = self.surface_nodes
+        self.startup_pending = False
+        self.remesh_now(f"start-up refinement ends ({n_fine} -> "
+                        f"{self.case.mesh.surface_nodes} surface nodes)", resample_all=True)
 
     def _sheared(self, state: State) -> State:
         """``state`` with the linear shear flow u = wall_speed (y - H/2) everywhere."""
@@ -224,16 +253,18 @@ class Simulation:
         self.remesh_now(why)
         return True
 
-    def remesh_now(self, reason: str = "forced") -> None:
+    def remesh_now(self, reason: str = "forced", resample_all: bool = False) -> None:
         """Remesh from the current surfaces (moving the periodic cut and redistributing
-        surface nodes where needed) and project every kept time level onto the new mesh,
-        so the time scheme continues without a restart."""
+        surface nodes where needed, or, with ``resample_all``, on every surface) and
+        project every kept time level onto the new mesh, so the time scheme continues
+        without a restart."""
         m = self.case.mesh
         old_triangles = self.problem.mesh.n_triangles
         mesh = self.stepper.mesh_at(self.state)
         plan = plan_remesh(mesh, self.base_spacing, m.gap_elements,
                            cut_clearance=self.CUT_KEEP * self.diameters.min(),
-                           max_turn=self.case.surface_turn_limit())
+                           max_turn=self.case.surface_turn_limit(),
+                           resample="all" if resample_all else True)
         new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size,
                           plan=plan, gap_elements=m.gap_elements)
         new_problem = build_problem(self.case, new_mesh)
@@ -440,7 +471,10 @@ class Simulation:
         if kind == "too_thin":
             log.info("stopping: %s", why)
             raise SolverFailure(why)
-        self.maybe_remesh()
+        if self.startup_pending and self.state.t >= self.case.mesh.startup_time - 1e-12:
+            self.end_startup()
+        else:
+            self.maybe_remesh()
         if err is not None:
             grow = 0.9 * max(err, 1e-10) ** (-1 / (self._err_order + 1))
             # a step shortened to land on an output time does not shrink the next one

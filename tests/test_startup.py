@@ -1,0 +1,55 @@
+"""The refined start-up (``mesh.startup_refine``, ``mesh.startup_time``): the run starts
+on surfaces with that many times the surface nodes and remeshes onto the case's count at
+the first step that reaches the start-up time; a run resumed from a checkpoint taken
+before that is the uninterrupted run.
+
+Why (docs/stability.md): the error the start-up leaves in the solid's stress is carried
+round by the tank-treading material for ever, and it is set by the surface resolution
+of the start-up.  That effect is measured at paper resolution by tools/memory_error.py;
+here, on the tiny case, only the mechanics.
+"""
+import json
+
+import numpy as np
+
+from almansi.case import load_case
+from almansi.rundir import RunDirectory
+from almansi.simulation import Simulation, resume, run
+from tiny import tiny_case
+
+CASE = tiny_case(1.0, mesh="startup_refine = 2.0\nstartup_time = 0.5",
+                 output="interval = 0.25\nfields_interval = 0.0\nplots = false")
+
+
+def test_the_start_up_runs_on_twice_the_surface_nodes_then_on_the_case_s(tmp_path):
+    (tmp_path / "case.toml").write_text(CASE)
+    sim = Simulation(load_case(tmp_path / "case.toml"))
+    assert len(sim.problem.mesh.surfaces[0]) == 48 and sim.startup_pending
+    assert np.allclose(sim.base_spacing, np.pi / 48)
+    sim.advance_to(0.25)
+    assert len(sim.problem.mesh.surfaces[0]) == 48 and sim.remeshes == 0
+    D_before = sim.row(0.0)["p0_D"]
+    sim.advance_to(1.0)
+    assert not sim.startup_pending and np.allclose(sim.base_spacing, np.pi / 24)
+    assert 24 <= len(sim.problem.mesh.surfaces[0]) <= 26      # a tip may keep one more
+    t_switch, why = sim.remesh_log[0]
+    assert 0.5 <= t_switch < 0.5 + 0.1 and "start-up refinement ends (48 -> 24" in why
+    row = sim.row(0.0)
+    assert abs(row["p0_area_error"]) < 1e-3
+    assert 0.5 * D_before < row["p0_D"] < 0.3              # still deforming smoothly
+
+
+def test_a_run_resumed_before_the_start_up_ends_is_the_uninterrupted_run(tmp_path):
+    (tmp_path / "case.toml").write_text(CASE)
+    full, part = tmp_path / "full", tmp_path / "part"
+    a = run(load_case(tmp_path / "case.toml"), RunDirectory.create(full), quiet=True)
+    run(load_case(tmp_path / "case.toml", overrides=["time.t_end=0.25"]),
+        RunDirectory.create(part), quiet=True)
+    b = resume(part, quiet=True, t_end=1.0)
+    for key in ("steps", "rejected_steps", "remeshes", "newton_iterations"):
+        assert a[key] == b[key], key
+    assert a["remeshes"] >= 1
+    pa, pb = a["particles"][0], b["particles"][0]
+    assert pa["D"] == pb["D"] and pa["area"] == pb["area"]
+    assert "start-up refinement ends" in (part / "run.log").read_text()
+    assert json.loads((part / "summary.json").read_text())["status"] == "completed"
