@@ -70,6 +70,12 @@ VARIANTS = {
                     {"mesh": {"startup_refine": 2.0}}),
     "Ca 0.5, 2x start-up": ("Ca = 0.5, start-up on 2x the surface nodes",
                             {"flow": {"Ca": 0.5}, "mesh": {"startup_refine": 2.0}}),
+    "Ca 0.1, 2x start-up": ("Ca = 0.1, start-up on 2x the surface nodes",
+                            {"flow": {"Ca": 0.1}, "mesh": {"startup_refine": 2.0}}),
+    "Ca 0.1, 2x start-up, tol 1e-4": ("Ca = 0.1, start-up on 2x the surface nodes, "
+                                      "10x tighter time tolerance",
+                                      {"flow": {"Ca": 0.1}, "mesh": {"startup_refine": 2.0},
+                                       "time": {"tol": 1e-4}}),
     "Ca 0.5, 2x nodes": ("Ca = 0.5 with 2x the surface nodes", {"flow": {"Ca": 0.5}, "nodes": 2.0}),
     "Ca 0.65, 2x nodes": ("Ca = 0.65 with 2x the surface nodes",
                           {"flow": {"Ca": 0.65}, "nodes": 2.0}),
