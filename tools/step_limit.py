@@ -92,7 +92,7 @@ class Watch:
     def __init__(self, sim):
         self.sim = sim
         prob = sim.problem
-        self.order, self.sidx = surface_order(prob)
+        _, self.sidx = surface_order(prob)
         self.soff = prob.stress.offset
         self.n_flow = 2 * prob.dofs.n_vel
         self.surface_stress = np.zeros(prob.stress.n, bool)
@@ -169,7 +169,7 @@ def base_run(nodes: int, work: pathlib.Path) -> pathlib.Path:
     return out
 
 
-def variant(name: str, base: pathlib.Path, t_add: float, work: pathlib.Path) -> dict:
+def variant(name: str, base: pathlib.Path, t_add: float) -> dict:
     what, overrides = VARIANTS[name]
     case = override_case(load_case(base / "case.resolved.toml"), overrides)
     sim = restore(case, load(base / "checkpoint.npz"))
@@ -226,7 +226,7 @@ def main(argv=None) -> int:
     base = pathlib.Path(a.base) if a.base else base_run(a.nodes, work)
     rows = []
     for name in a.only:
-        rows.append(variant(name, base, a.t_add, work))
+        rows.append(variant(name, base, a.t_add))
         show(rows[-1])
     if a.write:
         old = json.loads(DATA.read_text()) if DATA.exists() else {}
