@@ -101,7 +101,7 @@ class RemeshPlan:
 
 def plan_remesh(mesh: Mesh, base_spacing, gap_elements: float = 4.0,
                 cut_clearance: float = 0.0, resample: bool = True,
-                max_turn: float = 0.0) -> RemeshPlan:
+                max_turn: float = 0.0, resample_all: bool = False) -> RemeshPlan:
     """Plan a remesh of ``mesh`` (at its current vertex positions).
 
     Parameters
@@ -110,21 +110,22 @@ def plan_remesh(mesh: Mesh, base_spacing, gap_elements: float = 4.0,
     base_spacing : per particle, the surface node spacing away from gaps.
     gap_elements : elements across the thinnest gap (0: no gap refinement).
     cut_clearance : move the periodic cut when a surface node is closer than this.
-    resample : whether surfaces whose spacing has drifted are redistributed (True), or
-        every surface ("all": at the end of a refined start-up).
+    resample : whether surfaces whose spacing has drifted are redistributed.
     max_turn : largest turn of a surface polygon at a node (degrees) before its spacing
         is refined there (0: none; :func:`~almansi.gaps.surface_targets`).
+    resample_all : redistribute every surface at its target spacing, drifted or not
+        (at the end of a refined start-up).
     """
     polys = [mesh.vertices[s].copy() for s in mesh.surfaces]
     x0 = choose_cut(polys, mesh.L, mesh.x0, keep_if=cut_clearance)
     polys, shifts = wrap_into(polys, x0, mesh.L)
     why = [] if x0 == mesh.x0 else [f"periodic cut moved to x = {x0:.4g}"]
     kept = [True] * len(polys)
-    if resample and polys:
+    if (resample or resample_all) and polys:
         targets = surface_targets(polys, mesh.L, mesh.H, gap_elements, base_spacing, max_turn)
         for k, (P, h) in enumerate(zip(polys, targets)):
             bad, reason = spacing_needs_resample(P, h)
-            if resample == "all":
+            if resample_all:
                 bad, reason = True, reason or "asked for"
             if bad:
                 polys[k] = resample_polygon(P, h, n_min=16)

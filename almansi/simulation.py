@@ -264,7 +264,7 @@ class Simulation:
         plan = plan_remesh(mesh, self.base_spacing, m.gap_elements,
                            cut_clearance=self.CUT_KEEP * self.diameters.min(),
                            max_turn=self.case.surface_turn_limit(),
-                           resample="all" if resample_all else True)
+                           resample_all=resample_all)
         new_mesh = remesh(self.problem, self.state, m.far_size, m.grading, m.wall_size,
                           plan=plan, gap_elements=m.gap_elements)
         new_problem = build_problem(self.case, new_mesh)

@@ -212,7 +212,9 @@ def test_d_two_particles_pushed_together_never_overlap_and_keep_the_gap_resolved
 
 
 # ---------------------------------------------------------------------- the ca verdict
-def _stress_tool():
+@pytest.fixture(scope="module")
+def stress_tool():
+    """tools/stress.py, loaded as a module."""
     import importlib.util
     import pathlib
     import sys
@@ -236,10 +238,9 @@ def _stress_tool():
     ([("steady", True), ("steady", True), ("unsteady", True), ("crashed", False)], False, 0.3),
 ])
 def test_the_ca_verdict_is_steady_up_to_the_largest_steady_ca_and_clean_beyond(
-        outcomes, passed, largest):
-    tool = _stress_tool()
+        stress_tool, outcomes, passed, largest):
     rows = [dict(Ca=ca, outcome=o, clean=c) for ca, (o, c) in zip((0.1, 0.3, 0.5, 1.0),
                                                                  outcomes)]
-    assert tool.ca_verdict(rows) == (passed, largest)
+    assert stress_tool.ca_verdict(rows) == (passed, largest)
     beyond = [r for r in rows if largest is not None and r["Ca"] > largest]
     assert all(r["ok"] == r["clean"] for r in beyond)

@@ -53,7 +53,6 @@ from almansi.checkpoint import load, restore  # noqa: E402
 from almansi.rundir import RunDirectory  # noqa: E402
 from almansi.simulation import run  # noqa: E402
 from stress import base_case  # noqa: E402
-from validate_multi import mesh_keys  # noqa: E402
 
 DATA = ROOT / "docs" / "data" / "step_limit.json"
 T_BASE = 30.0
@@ -68,15 +67,15 @@ VARIANTS = {
 }
 
 
-def surface_order(problem):
-    """P2 nodes of particle 0's surface in loop order (vertex, midpoint, vertex, ...) and
-    the index of each in the stress unknowns."""
+def surface_stress_nodes(problem) -> np.ndarray:
+    """Index in the stress unknowns of each P2 node of particle 0's surface, in loop
+    order (vertex, midpoint, vertex, ...)."""
     mesh = problem.mesh
     loop, mids = mesh.surfaces[0], mesh.surface_mid[0]
     order = np.empty(2 * len(loop), dtype=np.int64)
     order[0::2], order[1::2] = loop, mids
     where = {int(n): j for j, n in enumerate(problem.stress.node)}
-    return order, np.array([where[int(n)] for n in order])
+    return np.array([where[int(n)] for n in order])
 
 
 def long_axis_angle(P: np.ndarray) -> float:
@@ -92,7 +91,7 @@ class Watch:
     def __init__(self, sim):
         self.sim = sim
         prob = sim.problem
-        _, self.sidx = surface_order(prob)
+        self.sidx = surface_stress_nodes(prob)
         self.soff = prob.stress.offset
         self.n_flow = 2 * prob.dofs.n_vel
         self.surface_stress = np.zeros(prob.stress.n, bool)
@@ -164,7 +163,6 @@ class Watch:
 def base_run(nodes: int, work: pathlib.Path) -> pathlib.Path:
     out = work / "base"
     d = base_case(nodes, T_BASE)
-    d["mesh"] = mesh_keys(nodes)
     run(case_from_dict(d, source="step_limit"), RunDirectory.create(out, force=True), quiet=True)
     return out
 
