@@ -7,10 +7,15 @@ the largest difference of D between the runs over time windows.  If the runs agr
 unsteadiness belongs to the model, not to the mesh.
 
     python tools/re50_convergence.py run --nodes 100 [--max-turn 0] [--t-end 60]
+                                         [--startup-refine 2 --startup-time 10] [--tol 1e-4]
     python tools/re50_convergence.py record RUNDIR     # store a finished run's D(t)
     python tools/re50_convergence.py report
 
-Records: docs/data/re50_convergence.json (one row per surface-node count).
+``--startup-refine`` runs the start-up (to ``--startup-time``) on that many times the
+surface nodes (``mesh.startup_refine``): does the unsettled D(t) come from the start-up's
+error, as the memory error of the single particle at Re = 0.125 does?
+
+Records: docs/data/re50_convergence.json (one row per surface-node count and start-up).
 """
 from __future__ import annotations
 
@@ -31,13 +36,15 @@ import validate_multi as vm  # noqa: E402
 DATA = ROOT / "docs" / "data" / "re50_convergence.json"
 
 
-def case_dict(nodes: int, t_end: float, max_turn: float) -> dict:
+def case_dict(nodes: int, t_end: float, max_turn: float, startup_refine: float = 1.0,
+              startup_time: float = 5.0, tol: float = 1e-3) -> dict:
     return {"flow": {"Re": 50.0, "Ca": 0.2},
             "channel": {"H": 8.0, "L": 16.0, "initial_flow": "shear"},
             "particles": [{"center": [8.0, 4.0]}],
-            "mesh": {**vm.mesh_keys(nodes), "surface_max_turn": max_turn},
+            "mesh": {**vm.mesh_keys(nodes), "surface_max_turn": max_turn,
+                     "startup_refine": startup_refine, "startup_time": startup_time},
             "solver": {"stress_trace": "constrained"},
-            "time": {"t_end": t_end, "dt": 0.01},
+            "time": {"t_end": t_end, "dt": 0.01, "tol": tol},
             "output": {"interval": 0.5, "fields_interval": 0.0, "plots": False}}
 
 
@@ -50,6 +57,9 @@ def row_from(rundir: pathlib.Path) -> dict:
     case = tomllib.loads(resolved.split("\n", 1)[1] if resolved.startswith("#") else resolved)
     return dict(nodes=case["mesh"]["surface_nodes"],
                 max_turn=case["mesh"].get("surface_max_turn", 0.0),
+                startup_refine=case["mesh"].get("startup_refine", 1.0),
+                startup_time=case["mesh"].get("startup_time", 5.0),
+                tol=case["time"].get("tol", 1e-3),
                 status=summary["status"], final_time=float(ts["time"][-1]),
                 steps=summary["steps"], remeshes=summary["remeshes"],
                 wall_seconds=summary.get("wall_seconds"),
@@ -58,10 +68,21 @@ def row_from(rundir: pathlib.Path) -> dict:
 
 def store(row: dict) -> None:
     data = json.loads(DATA.read_text()) if DATA.exists() else {"rows": []}
-    data["rows"] = sorted([r for r in data["rows"] if r["nodes"] != row["nodes"]] + [row],
-                          key=lambda r: r["nodes"])
+    data["rows"] = sorted([r for r in data["rows"] if _key(r) != _key(row)] + [row], key=_key)
     DATA.write_text(json.dumps(data, indent=1))
     print({k: v for k, v in row.items() if k not in ("t", "D", "phi")})
+
+
+def _key(row: dict) -> tuple:
+    return row["nodes"], row.get("startup_refine", 1.0), row.get("tol", 1e-3)
+
+
+def _label(row: dict) -> str:
+    r, tol = row.get("startup_refine", 1.0), row.get("tol", 1e-3)
+    label = f"{row['nodes']} nodes"
+    if r != 1.0:
+        label += f", {r:g}x to t = {row.get('startup_time', 5.0):g}"
+    return label + (f", tol {tol:g}" if tol != 1e-3 else "")
 
 
 def turning_points(t: np.ndarray, D: np.ndarray, t_from: float = 4.0, min_swing=2e-3):
@@ -83,11 +104,23 @@ def report() -> None:
     rows = json.loads(DATA.read_text())["rows"]
     for r in rows:
         tp = turning_points(np.array(r["t"]), np.array(r["D"]))
-        print(f"{r['nodes']} nodes (max_turn {r['max_turn']:g}, {r['status']} at "
+        print(f"{_label(r)} (max_turn {r['max_turn']:g}, {r['status']} at "
               f"t = {r['final_time']:g}, {r['steps']} steps, {r['remeshes']} remeshes): "
               "turning points of D: " + ", ".join(f"{t:.1f}: {d:.3f}" for t, d in tp))
-    if len(rows) >= 2:
-        a, b = rows[-2], rows[-1]
+    print("\nRange of D (max - min) over 5-time-unit windows:")
+    print("| t | " + " | ".join(_label(r) for r in rows) + " |")
+    print("|---|" + "---|" * len(rows))
+    t_end = min(r["t"][-1] for r in rows)
+    for lo in range(0, int(t_end), 5):
+        cells = []
+        for r in rows:
+            t, D = np.array(r["t"]), np.array(r["D"])
+            m = (t >= lo) & (t <= lo + 5)
+            cells.append(f"{np.ptp(D[m]):.4f}")
+        print(f"| {lo}-{lo + 5} | " + " | ".join(cells) + " |")
+    plain = [r for r in rows if _key(r)[1:] == (1.0, 1e-3)]
+    if len(plain) >= 2:
+        a, b = plain[-2], plain[-1]
         ta, Da = np.array(a["t"]), np.array(a["D"])
         tb, Db = np.array(b["t"]), np.array(b["D"])
         t_end = min(ta[-1], tb[-1])
@@ -109,6 +142,10 @@ def main(argv=None):
     ap.add_argument("--max-turn", type=float, default=0.0,
                     help="mesh.surface_max_turn (0: off, as in the 150-node validation run)")
     ap.add_argument("--t-end", type=float, default=60.0)
+    ap.add_argument("--startup-refine", type=float, default=1.0,
+                    help="mesh.startup_refine (1: off)")
+    ap.add_argument("--startup-time", type=float, default=5.0, help="mesh.startup_time")
+    ap.add_argument("--tol", type=float, default=1e-3, help="time.tol")
     ap.add_argument("--workdir", default=None)
     a = ap.parse_args(argv)
     if a.action == "report":
@@ -117,7 +154,8 @@ def main(argv=None):
         store(row_from(pathlib.Path(a.rundir)))
     else:
         out = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="re50_")) / f"re50_{a.nodes}"
-        vm._run(case_dict(a.nodes, a.t_end, a.max_turn), out)
+        vm._run(case_dict(a.nodes, a.t_end, a.max_turn, a.startup_refine, a.startup_time,
+                          a.tol), out)
         store(row_from(out))
 
 
