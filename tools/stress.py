@@ -902,7 +902,7 @@ NOTES = "<!-- notes: kept by tools/stress.py report -->"
 
 
 #: tagged records the report shows beside the untagged ones
-REPORTED_TAGS = {"ca": ("startup2",)}
+REPORTED_TAGS = {"ca": ("startup2", "startup2_tol4")}
 
 
 def rejudge(rec: dict) -> dict:
