@@ -12,7 +12,8 @@ why.
    L = 16) to t = 30, or ``--base DIR``, a run directory of that case holding its
    checkpoint at the end.
 2. Each variant: the base run continued for ``--t-add`` time units with some keys
-   changed (:data:`VARIANTS`), through :class:`almansi.simulation.Simulation`, one
+   changed (:data:`VARIANTS`; those in :data:`OWN_BASE` from a base run of their own,
+   made with the same keys), through :class:`almansi.simulation.Simulation`, one
    output interval at a time.  After every accepted step it measures
 
    * where the scaled local error estimate (the simulation's own: the step against the
@@ -57,14 +58,17 @@ from stress import base_case  # noqa: E402
 DATA = ROOT / "docs" / "data" / "step_limit.json"
 T_BASE = 30.0
 
-#: name -> (what it changes, --set style overrides)
+#: name -> (what it changes, --set style overrides); a variant in :data:`OWN_BASE` is
+#: continued from its own base run, made with those overrides from the start
 VARIANTS = {
     "default": ("nothing", []),
     "jump penalty x10": ("stress_jump_penalty 0.1 -> 1.0", ["solver.stress_jump_penalty=1.0"]),
     "no surface relax": ("surface nodes move only normally", ["mesh.surface_relax=0.0"]),
     "implicit geometry": ("vertices updated inside the Newton iteration",
                           ['solver.geometry="implicit"']),
+    "tol 1e-4": ("time.tol 1e-3 -> 1e-4 from t = 0 (its own base run)", ["time.tol=1e-4"]),
 }
+OWN_BASE = {"tol 1e-4"}
 
 
 def surface_stress_nodes(problem) -> np.ndarray:
@@ -160,10 +164,11 @@ class Watch:
                     compression_rate=float(-dct.min()))
 
 
-def base_run(nodes: int, work: pathlib.Path) -> pathlib.Path:
-    out = work / "base"
-    d = base_case(nodes, T_BASE)
-    run(case_from_dict(d, source="step_limit"), RunDirectory.create(out, force=True), quiet=True)
+def base_run(nodes: int, work: pathlib.Path, overrides=(), name: str = "base") -> pathlib.Path:
+    out = work / name
+    case = override_case(case_from_dict(base_case(nodes, T_BASE), source="step_limit"),
+                         list(overrides))
+    run(case, RunDirectory.create(out, force=True), quiet=True)
     return out
 
 
@@ -221,10 +226,15 @@ def main(argv=None) -> int:
     ap.add_argument("--write", action="store_true", help="store in docs/data/step_limit.json")
     a = ap.parse_args(argv)
     work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_step_limit_"))
-    base = pathlib.Path(a.base) if a.base else base_run(a.nodes, work)
+    shared = [n for n in a.only if n not in OWN_BASE]
+    base = (pathlib.Path(a.base) if a.base else base_run(a.nodes, work)) if shared else None
     rows = []
     for name in a.only:
-        rows.append(variant(name, base, a.t_add))
+        if name in OWN_BASE:
+            own = base_run(a.nodes, work, VARIANTS[name][1], "base_" + name.replace(" ", "_"))
+            rows.append(variant(name, own, a.t_add))
+        else:
+            rows.append(variant(name, base, a.t_add))
         show(rows[-1])
     if a.write:
         old = json.loads(DATA.read_text()) if DATA.exists() else {}
