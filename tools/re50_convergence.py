@@ -11,6 +11,10 @@ unsteadiness belongs to the model, not to the mesh.
     python tools/re50_convergence.py record RUNDIR     # store a finished run's D(t)
     python tools/re50_convergence.py report
 
+Runs that reach t = 90 are also fitted with a relaxation D_inf + A exp(-(t - 30)/tau)
+over t >= 30: its time constant against the viscous time d^2 / nu = Re of one
+diameter, and the residual that the fit leaves.
+
 ``--startup-refine`` runs the start-up (to ``--startup-time``) on that many times the
 surface nodes (``mesh.startup_refine``): does the unsettled D(t) come from the start-up's
 error, as the memory error of the single particle at Re = 0.125 does?
@@ -100,6 +104,28 @@ def turning_points(t: np.ndarray, D: np.ndarray, t_from: float = 4.0, min_swing=
     return [(float(t[i]), float(D[i])) for i in kept]
 
 
+RE = 50.0
+FIT_FROM = 30.0
+
+
+def relaxation_fit(t: np.ndarray, D: np.ndarray, t_from: float = FIT_FROM) -> dict:
+    """Least-squares fit of D(t) = D_inf + A exp(-(t - t_from) / tau) over t >= t_from:
+    the slow approach to the steady state, and what is left over (the residual's
+    standard deviation and largest size, relative to D_inf)."""
+    from scipy.optimize import curve_fit
+
+    m = t >= t_from
+    tt, DD = t[m], D[m]
+
+    def model(x, d_inf, amp, tau):
+        return d_inf + amp * np.exp(-(x - t_from) / tau)
+    (d_inf, amp, tau), _ = curve_fit(model, tt, DD, p0=(DD[-1], DD[0] - DD[-1], 30.0))
+    res = DD - model(tt, d_inf, amp, tau)
+    return dict(D_inf=float(d_inf), amplitude=float(amp), tau=float(tau),
+                residual_std=float(res.std() / d_inf),
+                residual_max=float(np.abs(res).max() / d_inf))
+
+
 def report() -> None:
     rows = json.loads(DATA.read_text())["rows"]
     for r in rows:
@@ -118,6 +144,16 @@ def report() -> None:
             m = (t >= lo) & (t <= lo + 5)
             cells.append(f"{np.ptp(D[m]):.4f}")
         print(f"| {lo}-{lo + 5} | " + " | ".join(cells) + " |")
+    long = [r for r in rows if r["t"][-1] >= 3 * FIT_FROM]
+    if long:
+        print(f"\nD(t) = D_inf + A exp(-(t - {FIT_FROM:g}) / tau), fitted over t >= {FIT_FROM:g}:")
+        print("| run | t_end | D_inf | A | tau | tau / Re | residual std / D_inf | "
+              "largest residual / D_inf |\n|---|---|---|---|---|---|---|---|")
+        for r in long:
+            f = relaxation_fit(np.array(r["t"]), np.array(r["D"]))
+            print(f"| {_label(r)} | {r['t'][-1]:g} | {f['D_inf']:.4f} | {f['amplitude']:.4f} | "
+                  f"{f['tau']:.1f} | {f['tau'] / RE:.2f} | {f['residual_std']:.1e} | "
+                  f"{f['residual_max']:.1e} |")
     plain = [r for r in rows if _key(r)[1:] == (1.0, 1e-3)]
     if len(plain) >= 2:
         a, b = plain[-2], plain[-1]
