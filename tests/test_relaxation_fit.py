@@ -33,6 +33,9 @@ def test_a_known_relaxation_is_recovered_under_an_oscillation(relax_tool):
     # the residual is the oscillation: its standard deviation 5e-4 / sqrt(2) of 0.55
     assert fit["residual_std"] == pytest.approx(5e-4 / np.sqrt(2) / 0.55, rel=0.1)
     assert relax_tool.relaxes(fit, t[-1] - 30.0)
+    # over 5 time units (most of a period of 6.7) the residual spans most of 2 x 5e-4
+    ranges = relax_tool.residual_ranges(t, D, fit, 30.0)
+    assert np.all(ranges < 2 * 5e-4 / 0.55 * 1.05) and np.median(ranges) > 1.5e-3
 
 
 def test_a_flat_oscillating_record_has_no_relaxation(relax_tool):

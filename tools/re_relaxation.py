@@ -95,13 +95,24 @@ def drift(t: np.ndarray, v: np.ndarray, t_from: float, width: float = 10.0) -> f
     return float(v[t >= t[-1] - width].mean() / first - 1)
 
 
+def residual_ranges(t: np.ndarray, v: np.ndarray, fit: dict, t_from: float,
+                    window: float = 5.0) -> np.ndarray:
+    """Range (max - min) of what the fit leaves over, in each ``window`` after ``t_from``,
+    relative to the fit's limit (the steady criterion's measure, once the relaxation is
+    taken out); without a relaxation, of ``v`` itself."""
+    if relaxes(fit, t[-1] - t_from):
+        v = v - fit["amplitude"] * np.exp(-(t - t_from) / fit["tau"])
+    lows = np.arange(t_from, t[-1] - window + 1e-9, window)
+    return np.array([np.ptp(v[(t >= lo) & (t <= lo + window)]) for lo in lows]) / fit["limit"]
+
+
 def report(fit_from: float) -> None:
     rows = json.loads(DATA.read_text())["rows"]
     print(f"Fits over t >= {fit_from:g} (tau / Re: the time constant in viscous times of "
           "one diameter, d^2 / nu = Re):\n")
     print("| Re | nodes | start-up to | t_end | D_inf | A | tau_D | tau_D / Re | residual of D / D_inf "
-          "(std, largest) | K_inf | B | tau_K | tau_K / Re | drift of y |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "(std, largest) | residual range over 5 time units (median, largest) | K_inf | B | tau_K | tau_K / Re | drift of y |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         t = np.array(r["t"])
         if t[-1] < fit_from + 30:
@@ -126,6 +137,8 @@ def report(fit_from: float) -> None:
                              if relaxes(f, t[-1] - fit_from) else
                              f"{np.std(v[t >= fit_from]) / v[t >= fit_from].mean():.1e} "
                              "(std about the mean)")
+                rr = residual_ranges(t, v, f, fit_from)
+                cells.append(f"{np.median(rr):.1e}, {rr.max():.1e}")
         print(f"| {r['Re']:g} | {r['nodes']} | {r['startup_time']:g} | {t[-1]:g} | "
               + " | ".join(cells) + f" | {y[-1] - y[0]:+.1e} |")
 
