@@ -143,7 +143,8 @@ class TimeConfig:
     ``adaptive`` the step follows a local error estimate held below ``tol`` (relative),
     within [dt_min, dt_max].  With ``steady_tol`` > 0 a run stops before ``t_end`` once
     every particle's D and inclination have varied by at most ``steady_tol`` (relative)
-    over the last ``steady_window`` time units of output."""
+    over the last ``steady_window`` time units of output (with ``mesh.startup_refine``,
+    output after the refined start-up has ended)."""
 
     t_end: float = field(default=10.0, metadata=_rule(gt=0.0))
     dt: float = field(default=0.01, metadata=_rule(gt=0.0))

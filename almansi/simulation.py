@@ -804,6 +804,11 @@ class SteadyWatch:
         self.rows: deque = deque()
         self.t_first = None
 
+    def reset(self) -> None:
+        """Forget the rows seen so far (the window starts again at the next one)."""
+        self.rows.clear()
+        self.t_first = None
+
     def update(self, row: dict) -> bool:
         if self.tol <= 0 or self.n == 0:
             return False
@@ -883,7 +888,11 @@ def _time_loop(case: Case, rundir, sim: Simulation, book: RunBook, quiet: bool,
                     # the event counts as done in one assignment, so that an interrupt
                     # anywhere leaves a book that a resume can continue from
                     book = dataclasses.replace(done, events_done=book.events_done + 1)
-                    if t_ev in outputs and steady.update(sim.last_row):
+                    if t_ev in outputs and sim.startup_pending:
+                        # a steady state is judged on the case's own surfaces: the
+                        # window starts at the first output after the start-up
+                        steady.reset()
+                    elif t_ev in outputs and steady.update(sim.last_row):
                         message = (f"steady state at t = {sim.state.t:.6g}: D and phi within "
                                    f"{case.time.steady_tol:g} over the last "
                                    f"{case.time.steady_window:g} time units")

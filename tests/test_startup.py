@@ -1,7 +1,7 @@
 """The refined start-up (``mesh.startup_refine``, ``mesh.startup_time``): the run starts
 on surfaces with that many times the surface nodes and remeshes onto the case's count at
 the first step that reaches the start-up time; a run resumed from a checkpoint taken
-before that is the uninterrupted run.
+before that is the uninterrupted run; a steady-state stop waits for the start-up to end.
 
 Why (docs/stability.md): the error the start-up leaves in the solid's stress is carried
 round by the tank-treading material for ever, and it is set by the surface resolution
@@ -53,3 +53,18 @@ def test_a_run_resumed_before_the_start_up_ends_is_the_uninterrupted_run(tmp_pat
     assert pa["D"] == pb["D"] and pa["area"] == pb["area"]
     assert "start-up refinement ends" in (part / "run.log").read_text()
     assert json.loads((part / "summary.json").read_text())["status"] == "completed"
+
+
+def test_the_steady_stop_waits_for_the_start_up_to_end(tmp_path):
+    # steady_tol = 1: every window counts as steady, so the run stops as soon as the
+    # watch has a whole window; it must be one after the switch at t = 0.5 (outputs at
+    # 0.5, 0.75, 1.0), not the start-up's (0.25, 0.5, 0.75)
+    case = tiny_case(2.0, mesh="startup_refine = 2.0\nstartup_time = 0.5",
+                     output="interval = 0.25\nfields_interval = 0.0\nplots = false",
+                     time="steady_tol = 1.0\nsteady_window = 0.5")
+    (tmp_path / "case.toml").write_text(case)
+    summary = run(load_case(tmp_path / "case.toml"), RunDirectory.create(tmp_path / "r"),
+                  quiet=True)
+    assert summary["remeshes"] >= 1
+    assert summary["final_time"] == 1.0
+    assert "steady state at t = 1:" in summary["message"]
