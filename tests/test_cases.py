@@ -57,7 +57,8 @@ def test_cases_exist():
                      "single_re0.05", "table1", "recovery", "elastic_waves", "ca_sweep",
                      "two_particles", "re_sweep"}
     assert {f"{p.parent.name}/{p.name}" for p in SWEEPS} == {
-        "ca_sweep/sweep.toml", "ca_sweep/sweep_constrained.toml", "re_sweep/sweep.toml"}
+        "ca_sweep/sweep.toml", "ca_sweep/sweep_constrained.toml",
+        "ca_sweep/sweep_precise.toml", "re_sweep/sweep.toml"}
     assert [n for n, _ in shipped_cases()].count("quickstart") == 1
 
 
