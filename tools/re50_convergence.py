@@ -36,6 +36,7 @@ sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT))
 
 import validate_multi as vm  # noqa: E402
+from re_relaxation import relaxation_fit  # noqa: E402
 
 DATA = ROOT / "docs" / "data" / "re50_convergence.json"
 
@@ -108,28 +109,6 @@ RE = 50.0
 FIT_FROM = 30.0
 
 
-def relaxation_fit(t: np.ndarray, D: np.ndarray, t_from: float = FIT_FROM) -> dict:
-    """Least-squares fit of D(t) = D_inf + A exp(-(t - t_from) / tau) over t >= t_from
-    (``limit`` = D_inf, ``amplitude`` = A, ``tau``):
-    the slow approach to the steady state, and what is left over (the residual's
-    standard deviation and largest size, relative to D_inf)."""
-    from scipy.optimize import curve_fit
-
-    m = t >= t_from
-    tt, DD = t[m], D[m]
-
-    def model(x, d_inf, amp, tau):
-        return d_inf + amp * np.exp(-(x - t_from) / tau)
-    try:
-        (d_inf, amp, tau), _ = curve_fit(model, tt, DD, p0=(DD[-1], DD[0] - DD[-1], 30.0))
-    except RuntimeError:                     # no convergence: no relaxation to report
-        d_inf, amp, tau = float(DD.mean()), 0.0, float("nan")
-    res = DD - (model(tt, d_inf, amp, tau) if np.isfinite(tau) else d_inf)
-    return dict(limit=float(d_inf), amplitude=float(amp), tau=float(tau),
-                residual_std=float(res.std() / d_inf),
-                residual_max=float(np.abs(res).max() / d_inf))
-
-
 def report() -> None:
     rows = json.loads(DATA.read_text())["rows"]
     for r in rows:
@@ -154,7 +133,7 @@ def report() -> None:
         print("| run | t_end | D_inf | A | tau | tau / Re | residual std / D_inf | "
               "largest residual / D_inf |\n|---|---|---|---|---|---|---|---|")
         for r in long:
-            f = relaxation_fit(np.array(r["t"]), np.array(r["D"]))
+            f = relaxation_fit(np.array(r["t"]), np.array(r["D"]), FIT_FROM)
             print(f"| {_label(r)} | {r['t'][-1]:g} | {f['limit']:.4f} | {f['amplitude']:.4f} | "
                   f"{f['tau']:.1f} | {f['tau'] / RE:.2f} | {f['residual_std']:.1e} | "
                   f"{f['residual_max']:.1e} |")

@@ -38,7 +38,6 @@ sys.path.insert(0, str(ROOT / "tools"))
 sys.path.insert(0, str(ROOT))
 
 import validate_multi as vm  # noqa: E402
-from re50_convergence import relaxation_fit  # noqa: E402
 
 DATA = ROOT / "docs" / "data" / "re_relaxation.json"
 
@@ -80,6 +79,28 @@ def store(row: dict) -> None:
     print({k: v for k, v in row.items() if k not in ("t", "D", "K", "y")})
 
 
+def relaxation_fit(t: np.ndarray, D: np.ndarray, t_from: float) -> dict:
+    """Least-squares fit of D(t) = D_inf + A exp(-(t - t_from) / tau) over t >= t_from
+    (``limit`` = D_inf, ``amplitude`` = A, ``tau``):
+    the slow approach to the steady state, and what is left over (the residual's
+    standard deviation and largest size, relative to D_inf)."""
+    from scipy.optimize import curve_fit
+
+    m = t >= t_from
+    tt, DD = t[m], D[m]
+
+    def model(x, d_inf, amp, tau):
+        return d_inf + amp * np.exp(-(x - t_from) / tau)
+    try:
+        (d_inf, amp, tau), _ = curve_fit(model, tt, DD, p0=(DD[-1], DD[0] - DD[-1], 30.0))
+    except RuntimeError:                     # no convergence: no relaxation to report
+        d_inf, amp, tau = float(DD.mean()), 0.0, float("nan")
+    res = DD - (model(tt, d_inf, amp, tau) if np.isfinite(tau) else d_inf)
+    return dict(limit=float(d_inf), amplitude=float(amp), tau=float(tau),
+                residual_std=float(res.std() / d_inf),
+                residual_max=float(np.abs(res).max() / d_inf))
+
+
 def relaxes(fit: dict, span: float) -> bool:
     """Whether a fit found a relaxation inside the fitted span (a positive time constant
     shorter than ten spans, an amplitude above 3x the residual), rather than a flat or
@@ -110,33 +131,32 @@ def report(fit_from: float) -> None:
     rows = json.loads(DATA.read_text())["rows"]
     print(f"Fits over t >= {fit_from:g} (tau / Re: the time constant in viscous times of "
           "one diameter, d^2 / nu = Re):\n")
-    print("| Re | nodes | start-up to | t_end | D_inf | A | tau_D | tau_D / Re | residual of D / D_inf "
-          "(std, largest) | residual range over 5 time units (median, largest) | K_inf | B | tau_K | tau_K / Re | drift of y |")
+    print("| Re | nodes | start-up to | t_end | D_inf | A | tau_D | tau_D / Re | residual of D "
+          "/ D_inf (std, largest) | residual range over 5 time units (median, largest) | "
+          "K_inf | B | tau_K | tau_K / Re | drift of y |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         t = np.array(r["t"])
         if t[-1] < fit_from + 30:
-            print(f"| {r['Re']:g} | {r['nodes']} | {r['startup_time']:g} | {t[-1]:g} | run too short to fit "
-                  f"({r['status']}) |")
+            print(f"| {r['Re']:g} | {r['nodes']} | {r['startup_time']:g} | {t[-1]:g} | "
+                  f"run too short to fit ({r['status']}) |")
             continue
         y = np.array(r["y"])
+        m = t >= fit_from
         cells = []
-        for name in ("D", "K"):
+        for name, digits in (("D", 4), ("K", 3)):
             v = np.array(r[name])
             f = relaxation_fit(t, v, fit_from)
-            if relaxes(f, t[-1] - fit_from):
-                digits = 4 if name == "D" else 3
+            found = relaxes(f, t[-1] - fit_from)
+            if found:
                 cells += [f"{f['limit']:.{digits}f}", f"{f['amplitude']:.{digits}f}",
                           f"{f['tau']:.1f}", f"{f['tau'] / r['Re']:.2f}"]
             else:
-                m = t >= fit_from
-                cells += [f"{v[m].mean():.{4 if name == 'D' else 3}f} (mean)",
-                          "none: drift " + f"{drift(t, v, fit_from):+.1e}", "-", "-"]
+                cells += [f"{v[m].mean():.{digits}f} (mean)",
+                          f"none: drift {drift(t, v, fit_from):+.1e}", "-", "-"]
             if name == "D":
-                cells.append(f"{f['residual_std']:.1e}, {f['residual_max']:.1e}"
-                             if relaxes(f, t[-1] - fit_from) else
-                             f"{np.std(v[t >= fit_from]) / v[t >= fit_from].mean():.1e} "
-                             "(std about the mean)")
+                cells.append(f"{f['residual_std']:.1e}, {f['residual_max']:.1e}" if found
+                             else f"{v[m].std() / v[m].mean():.1e} (std about the mean)")
                 rr = residual_ranges(t, v, f, fit_from)
                 cells.append(f"{np.median(rr):.1e}, {rr.max():.1e}")
         print(f"| {r['Re']:g} | {r['nodes']} | {r['startup_time']:g} | {t[-1]:g} | "
