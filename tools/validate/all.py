@@ -1,5 +1,6 @@
-"""Rerun the whole validation: validate_single, validate_multi (every part) and the stress
-tests (every test), then regenerate their tables in docs/ from docs/data/.
+"""Rerun the whole validation: validate_single, validate_multi (every part), the stress
+tests (every test) and the oscillatory moduli, then regenerate their tables in docs/ from
+docs/data/.
 
     python -m tools.validate.all [--quick] [--write]     # run everything (hours; --quick: minutes)
     python -m tools.validate.all --report [--write]      # only regenerate the tables
@@ -21,7 +22,8 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 #: (script, its arguments to run everything, its arguments to regenerate its tables)
 STEPS = (("tools.validate.validate_single", [], ["--report"]),
          ("tools.validate.validate_multi", ["all"], ["report"]),
-         ("tools.validate.stress", ["all"], ["report"]))
+         ("tools.validate.stress", ["all"], ["report"]),
+         ("tools.validate.oscillatory", [], ["--report"]))
 
 
 def commands(report: bool, quick: bool, write: bool) -> list[list[str]]:
