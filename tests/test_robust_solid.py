@@ -6,12 +6,13 @@ The cases are those of tools/studies/constrained_default.py (:data:`REDUCED`: th
 particle of the stress tests at 48 surface nodes, one key changed), which also measures
 them with both traces of the solid stress (docs/data/robust_reduced.json):
 
-* Ca = 1.0 (H/d = 8, Re = 0.125) to t = 4: must complete.  The default (transported)
-  trace stops at t = 2.99 when the solid stress becomes inadmissible at one node near a
-  tip (3.27 at 64 nodes, 4.2 at 150 with the precise settings).
-* Re = 100 (Ca = 0.2, from the developed shear flow) to t = 5: must complete.  It stops
-  at t = 3.53 in its start-up overshoot, the stress inadmissible at one node (3.64 at
-  64 nodes).
+* Ca = 1.0 (H/d = 8, Re = 0.125) to t = 4: must complete.  The transported trace of
+  the stress (the default before the constrained trace) stops at t = 2.99 when the solid
+  stress becomes inadmissible at one node near a tip (3.27 at 64 nodes, 4.2 at 150 with
+  the precise settings).
+* Re = 100 (Ca = 0.2, from the developed shear flow) to t = 5: must complete.  The
+  transported trace stops at t = 3.53 in its start-up overshoot, the stress inadmissible
+  at one node (3.64 at 64 nodes).
 * the particle-wall film (the particle 0.015 d above the wall of an H = 2 channel) to
   t = 0.1, through the impulsive start in the film: must complete, or stop at
   ``mesh.min_gap`` with its state saved, never on an inadmissible stress.  The stop the
@@ -21,7 +22,8 @@ them with both traces of the solid stress (docs/data/robust_reduced.json):
 * the rest shape after the walls stop at t = 15, read at t = 18 (it settles by t = 17):
   D below :func:`rest_threshold`, the issue's 1e-4 at paper resolution scaled at first
   order in the surface spacing (3.1e-4 at 48 nodes; why first order: its docstring).
-  The default leaves 8.0e-4, the solid's memory error (2.3e-4 at 150 nodes).
+  The default leaves 7.1e-4 (8.0e-4 with the transported trace), the solid's memory
+  error (2.3e-4 at 150 nodes with the transported trace).
 
 Each case runs once (module fixture): one test checks that the run ends cleanly (no
 NaN or inf in its outputs; completed, or stopped with a SolverFailure, its message and
@@ -108,9 +110,6 @@ def test_each_case_ends_cleanly(runs, name):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the solid stress becomes inadmissible at one node near a tip: "
-                          "the default trace stops at t = 2.99 (" + MEASURED + ")",
-                   strict=True, raises=AssertionError)
 def test_ca_1_completes(runs):
     r = runs("ca1")
     assert r["end"] == "completed" and r["final_time"] == pytest.approx(4.0), r["message"]
@@ -118,9 +117,6 @@ def test_ca_1_completes(runs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the solid stress becomes inadmissible at one node in the "
-                          "start-up overshoot: the default trace stops at t = 3.53 ("
-                          + MEASURED + ")", strict=True, raises=AssertionError)
 def test_re_100_completes(runs):
     r = runs("re100")
     assert r["end"] == "completed" and r["final_time"] == pytest.approx(5.0), r["message"]
@@ -136,8 +132,9 @@ def test_the_wall_film_never_stops_on_an_inadmissible_stress(runs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason="the solid's memory error: the rest D is 8.0e-4 against "
-                          "3.1e-4 (2.3e-4 against 1e-4 at 150 nodes; " + MEASURED + ")",
+@pytest.mark.xfail(reason="the solid's memory error: the rest D is 7.1e-4 against "
+                          "3.1e-4 (2.3e-4 against 1e-4 at 150 nodes with the transported "
+                          "trace; " + MEASURED + ")",
                    strict=True, raises=AssertionError)
 def test_the_rest_shape_is_round(runs):
     r = runs("rest")

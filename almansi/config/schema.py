@@ -260,9 +260,12 @@ class SolverConfig:
     stress_jump_penalty: float = field(default=0.1, metadata=_rule(
         "Coefficient of the gradient-jump penalty (CIP) of the stress transport "
         "(almansi/physics/kernels/stress_jumps.py).", ge=0.0))
-    stress_trace: str = field(default="transported", metadata=_rule(
-        "constrained: tau_xx + tau_yy from det B = 1 instead of its transport "
-        "(almansi/physics/kernels/solid.py).", choice="stress trace"))
+    stress_trace: str = field(default="constrained", metadata=_rule(
+        "constrained: tau_xx + tau_yy from det B = 1, so B stays positive definite "
+        "(almansi/physics/kernels/solid.py; docs/notes/2026-12-17-constrained-trace-default.md); "
+        "transported: the trace transported like the deviator, the paper's form, only "
+        "to reproduce records made with it (it stops on an inadmissible stress at "
+        "Ca >= 0.8, Re >= 50 and in thin wall films).", choice="stress trace"))
     geometry: str = field(default="predicted", metadata=_rule(
         "predicted: the flow is solved on vertices extrapolated from the previous levels, "
         "then moved by the converged velocity; implicit: vertices updated inside Newton "

@@ -37,7 +37,8 @@ import time
 
 import numpy as np
 
-from almansi.config import case_from_dict
+from almansi.config import Case, case_from_dict
+from almansi.config.registry import STRESS_TRACES
 from almansi.simulation import Simulation
 from almansi.validation.paper import TARGETS, mesh_keys, two_particle_table
 from almansi.validation.runs import run_or_resume
@@ -48,6 +49,8 @@ DATA = ROOT / "docs" / "data"
 FIGS = ROOT / "docs" / "figures"
 DOC = ROOT / "docs" / "validation.md"
 COMMAND = "python -m tools.validate.validate_multi"
+#: the trace of the solid stress of the Re runs unless --stress-trace says otherwise
+DEFAULT_TRACE = Case().solver.stress_trace
 BEGIN, END = "<!-- multi:begin -->", "<!-- multi:end -->"
 #: surface nodes and end time of --quick (a check, not a result)
 QUICK_NODES, QUICK_T = 24, 1.0
@@ -385,11 +388,13 @@ def render_section() -> str:
                          f"| {r['phi']:.2f} | {r['D_range_last5']:.1e} | "
                          f"{r['max_area_error']:.1e} | {r['steps']} | {r['wall_seconds']:.0f} |")
         for r in re_["rows"]:
-            if r.get("stress_trace", "transported") != "transported":
-                t_end = ("" if r["status"] != "completed" or abs(r["final_time"] - 30) < 1e-9
-                         else f" --t-end-re {r['final_time']:g}")
-                lines += ["", f"Re = {r['Re']:g}: `{COMMAND} re --res "
-                          f"{r['Re']:g} --stress-trace {r['stress_trace']}{t_end}`"]
+            # the command of a row that the plain `re` part does not make
+            trace = r.get("stress_trace", "transported")
+            t_end = ("" if r["status"] != "completed" or abs(r["final_time"] - 30) < 1e-9
+                     else f" --t-end-re {r['final_time']:g}")
+            if trace != DEFAULT_TRACE or t_end:
+                flag = f" --stress-trace {trace}" if trace != DEFAULT_TRACE else ""
+                lines += ["", f"Re = {r['Re']:g}: `{COMMAND} re --res {r['Re']:g}{flag}{t_end}`"]
             if r["status"] != "completed":
                 lines += ["", f"Re = {r['Re']:g} ({r.get('stress_trace', 'transported')} "
                           f"trace): {r['message']}"]
@@ -450,7 +455,7 @@ def main(argv=None):
                     help="the data file of the two-particle run: docs/data/multi_<name>.json "
                          "(the report shows both)")
     ap.add_argument("--t-end-re", type=float, default=30.0, help="end time of the Re runs")
-    ap.add_argument("--stress-trace", default="transported", choices=("transported", "constrained"),
+    ap.add_argument("--stress-trace", default=DEFAULT_TRACE, choices=STRESS_TRACES,
                     help="solver.stress_trace of the Re runs")
     ap.add_argument("--res", type=float, nargs="*", default=(5.0, 10.0, 20.0, 50.0),
                     help="the Re values of the Re runs")

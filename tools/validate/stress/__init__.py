@@ -53,10 +53,10 @@ The tests, what each measures and its criterion:
     in any clean way (completed unsteady, or stopped with a SolverFailure and its
     message).  ``--workers N`` runs N of the cases at a time.
 ``re``
-    Re = 50 and 100 at Ca = 0.2, starting in the developed shear flow, to t = 30, with the
-    transported trace of the stress and, for a Re at which that is neither steady nor
-    periodic, also with ``solver.stress_trace = "constrained"``.  PASS: every run clean,
-    and steady, periodic or stopped with a SolverFailure.
+    Re = 50 and 100 at Ca = 0.2, starting in the developed shear flow, to t = 30.  PASS:
+    every run clean, and steady, periodic or stopped with a SolverFailure.  (Records
+    made while the transported trace of the stress was the default ran it first and
+    ``solver.stress_trace = "constrained"`` where it failed; their rows say which.)
 ``dt``
     First step time.dt = 0.01, 0.03, 0.1 (1x, 3x, 10x the default), adaptive on and off,
     to t = 10: the steady D (its mean over the last 6 time units, about half a
@@ -81,9 +81,9 @@ The tests, what each measures and its criterion:
     sizes.  PASS, for each configuration: the gap comes down to 0.02 d
     or less; no overlap; the run is clean and either completes with at least 4
     triangles across the gap at every step, or stops with the mesh.min_gap message and
-    its last good state saved; with the default trace of the stress or, for a
-    configuration where that fails, with ``solver.stress_trace = "constrained"`` (the
-    record also says whether the default alone passes).  ``--configs wall`` reruns one
+    its last good state saved.  (Records made while the transported trace was the
+    default ran it first and the constrained trace where it failed, and say whether the
+    transported trace alone passed.)  ``--configs wall`` reruns one
     configuration and keeps the stored rows of the other.
 ``long``
     Ca = 0.2 to t = 200 (tank-treading): over the last 150 time units, the drift of D

@@ -7,7 +7,7 @@ import json
 import pathlib
 
 from almansi import __version__
-from almansi.config import apply_overrides
+from almansi.config import Case, apply_overrides
 from almansi.validation import paper
 from almansi.validation.runs import Outcome, run_table
 
@@ -30,6 +30,13 @@ QUICK = dict(ca=4.0, re=2.0, dt=2.0, dt_window=0.5, gap_pair=0.2, gap_wall=0.1,
              perturb_window=0.5, steady_window=1.0)
 #: the surface nodes of a --quick run unless --nodes says otherwise
 QUICK_NODES = 32
+
+
+def trace_of(a) -> str:
+    """The trace of the solid stress the test's runs use: the default, or a ``--set``."""
+    return apply_overrides({"solver": {"stress_trace": Case().solver.stress_trace}},
+                           [s for s in a.settings if s.startswith("solver.")]
+                           )["solver"]["stress_trace"]
 
 
 def base_case(nodes: int, t_end: float, interval: float = 0.5) -> dict:
@@ -55,7 +62,7 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
     mesh = apply_overrides({"mesh": paper.mesh_keys(a.nodes)},
                            [s for s in a.settings if s.startswith("mesh.")])["mesh"]
     return dict(test=name, command=command, nodes=a.nodes, mesh=mesh,
-                settings=list(a.settings), tag=a.tag or "",
+                settings=list(a.settings), tag=a.tag or "", stress_trace=trace_of(a),
                 quick=a.quick, almansi_version=__version__,
                 date=datetime.date.today().isoformat(), criterion=criterion,
                 passed=bool(passed), rows=rows, **extra)

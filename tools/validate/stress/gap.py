@@ -16,7 +16,7 @@ from almansi.geometry.meshgen import case_mesh
 from almansi.io.results import read_shapes, shape_files
 from almansi.validation import criteria
 from almansi.validation.paper import with_keys
-from tools.validate.stress.common import (base_case, record, record_path, run_case, show,
+from tools.validate.stress.common import (base_case, trace_of, record, record_path, run_case, show,
                                           workdir)
 
 GAP_WATCH = 0.1         # below this gap (diameters) the triangles across it are counted
@@ -156,8 +156,8 @@ def gap_cases(nodes: int, T: dict) -> dict:
 
 
 def gap_row(a, label: str, d: dict, out: pathlib.Path, trace: str) -> dict:
-    """Run one close-approach configuration with ``solver.stress_trace = trace``."""
-    d = with_keys(d, solver={"stress_trace": trace})
+    """Run one close-approach configuration (``trace``: the stress trace it runs with,
+    for the row's label)."""
     watch = GapWatch([p["diameter"] for p in d["particles"]])
     watch.observe(case_mesh(case_from_dict(d)), 0.0)    # the first mesh of the run
     o = run_case(a, d, out, f"{label} {trace}", on_step=watch)
@@ -179,9 +179,10 @@ def gap_row(a, label: str, d: dict, out: pathlib.Path, trace: str) -> dict:
 
 
 def check(a) -> dict:
-    """Each configuration with the default (transported) trace of the stress and, where
-    that fails, with the constrained trace.  ``--configs`` reruns some configurations
-    only; the rows of the others come from the stored record of the same resolution."""
+    """Each configuration with the default settings.  ``--configs`` reruns some
+    configurations only; the rows of the others come from the stored record of the same
+    resolution.  (The records made while the transported trace was the default ran it
+    first and the constrained trace where it failed; their rows say which.)"""
     cases = gap_cases(a.nodes, a.times)
     chosen = a.configs or list(cases)
     stored = record_path("gap", a.tag)
@@ -189,25 +190,19 @@ def check(a) -> dict:
     if old is not None and (old.get("nodes") != a.nodes or old.get("quick") != a.quick):
         raise SystemExit(f"--configs: the stored gap record is of {old.get('nodes')} nodes "
                          f"(quick {old.get('quick')}); run all configurations")
+    trace = trace_of(a)
     rows = []
     for label, d in cases.items():
         if label not in chosen:
-            kept = [{"stress_trace": "transported"} | r | {"stored": True}
-                    for r in old["rows"] if r["config"] == label]
+            kept = [r | {"stored": True} for r in old["rows"] if r["config"] == label
+                    and r.get("stress_trace", "transported") == trace]
             if not kept:
-                raise SystemExit(f"--configs: no stored row of '{label}'")
+                raise SystemExit(f"--configs: no stored row of '{label}' with the "
+                                 f"{trace} trace")
             rows += kept
             continue
-        for trace in ("transported", "constrained"):
-            row = gap_row(a, label, d, workdir(a, "gap") / f"{label}_{trace}", trace)
-            rows.append(row)
-            if row["ok"]:
-                break               # the constrained trace only where the default fails
-    ok = {label: any(r["ok"] for r in rows if r["config"] == label) for label in cases}
-    default_ok = all(r["ok"] for r in rows if r.get("stress_trace", "transported") == "transported")
+        rows.append(gap_row(a, label, d, workdir(a, "gap") / label, trace))
     return record("gap", a, f"each configuration reaches a gap <= {criteria.GAP_REACH:g} d, never "
                   f"overlaps, runs clean, and either completes with >= {criteria.GAP_ELEMENTS} "
                   "triangles across the gap at every step or stops with the mesh.min_gap "
-                  "message and last_good_state.npz; with the default (transported) trace, "
-                  "or, where that fails, with solver.stress_trace = constrained (said so in "
-                  "the rows)", all(ok.values()), rows, passed_with_default_trace=default_ok)
+                  "message and last_good_state.npz", all(r["ok"] for r in rows), rows)

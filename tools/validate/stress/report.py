@@ -112,7 +112,7 @@ def section(rec: dict) -> list[str]:
     if rec["test"] == "ca":
         lines += ["", f"Largest Ca with a steady state: {rec['largest_steady_ca']}."]
     if rec["test"] == "gap" and "passed_with_default_trace" in rec:
-        lines += ["", "With the default (transported) trace alone: "
+        lines += ["", "With the transported trace alone (the default then): "
                   f"**{'PASS' if rec['passed_with_default_trace'] else 'FAIL'}**."]
     if any(r.get("stored") for r in rec["rows"]):
         lines += ["", "Rows marked stored were kept from an earlier run of the same "
