@@ -4,7 +4,7 @@ import pytest
 
 import builders
 from almansi.config import case_from_dict
-from almansi.geometry.gaps import (SurfaceDistance, choose_cut, cut_clearance, gap_size,
+from almansi.geometry.gaps import (CURVATURE_FLOOR, SurfaceDistance, choose_cut, cut_clearance, gap_size,
                           surface_targets, thinnest_gaps, turning_angles, wrap_into)
 from almansi.geometry.meshgen import MeshError, ParticleShape, case_mesh
 from almansi.physics.probes import locate
@@ -127,7 +127,7 @@ def test_spacing_needs_resample_flags_drift_both_ways():
 def test_curvature_refines_the_sharp_tips_of_an_elongated_surface():
     """With mesh.surface_max_turn the target spacing falls where the polygon turns by
     more than that angle per node (the tips of a 4:1 ellipse with 64 nodes at equal arc
-    length turn by 51 degrees), to max_turn / kappa, never below a quarter of the base;
+    length turn by 51 degrees), to max_turn / kappa, never below CURVATURE_FLOOR x the base;
     a circle and the flanks keep the base; off (0) nothing changes; resampling at the
     target cuts the turn at the tips by more than half."""
     th = np.linspace(0, 2 * np.pi, 4000, endpoint=False)
@@ -143,7 +143,7 @@ def test_curvature_refines_the_sharp_tips_of_an_elongated_surface():
     flanks = np.abs(P[:, 0] - 8.0) < 0.5
     assert np.all(on[sharp] < base[0])
     assert on[np.argmax(turn)] < base[0] / 3
-    assert np.all(on >= 0.25 * base[0] - 1e-15)
+    assert np.all(on >= CURVATURE_FLOOR * base[0] - 1e-15)
     assert np.allclose(on[flanks], base[0])
     Q = resample_polygon(P, on)
     assert Q.shape[0] > P.shape[0]

@@ -25,8 +25,17 @@ largest turn theta_max (``max_turn``), the target spacing is also at most
 
 (turn_i the signed angle between the two edges at node i, l_i the length of edge
 i -> i+1; the (1, 2, 1) weights keep an odd-even zigzag from reading as curvature),
-but not below a quarter of the base spacing, so that a corner the polygon cannot
-resolve does not ask for unbounded refinement.
+but not below :data:`CURVATURE_FLOOR` times the base spacing, so that a corner the
+polygon cannot resolve does not ask for unbounded refinement.
+
+Grading.  The curvature spacing is graded along the surface: it grows by at most
+:data:`TARGET_GRADING` times the arc length from any node, h_i <= h_j + g s_ij, as the
+mesher's element size grows away from the surface (the gap term is left as it is: it
+grows with the gap, smoothly).  Without it the target at the tip
+of an elongated particle fell from the base spacing to its floor within one or two
+nodes, so the polygon held edges 4x longer next to the refined ones: the tip ran out
+of its refined nodes as it sharpened, turned by 25-140 degrees at a node and the
+triangles there went below the remesh angle (docs/notes/2026-12-17-large-ca-step.md).
 
 The periodic cut.  The mesh is periodic across the line x = x0; :func:`choose_cut`
 places x0 in the widest x-interval that no particle polygon covers, so that no particle
@@ -38,6 +47,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+#: the curvature spacing is at least this times the base spacing (module docstring)
+CURVATURE_FLOOR = 0.125
+#: growth of the target spacing per unit arc length (0: no grading; module docstring)
+TARGET_GRADING = 0.3
 
 
 @dataclass(frozen=True)
@@ -175,8 +189,29 @@ def surface_targets(polygons, L: float, H: float, n_across: float, base,
         if n_across > 0:
             h = np.minimum(h, gap / n_across)
         if max_turn > 0:
-            h = np.minimum(h, curvature_spacing(P, np.radians(max_turn), 0.25 * float(base[k])))
+            hc = np.minimum(float(base[k]), curvature_spacing(
+                P, np.radians(max_turn), CURVATURE_FLOOR * float(base[k])))
+            h = np.minimum(h, graded(P, hc, TARGET_GRADING) if TARGET_GRADING > 0 else hc)
         out.append(h)
+    return out
+
+
+def graded(P: np.ndarray, h: np.ndarray, g: float) -> np.ndarray:
+    """The largest spacing ``(n,)`` at most ``h (n,)`` at the nodes of the closed polygon
+    ``P (n, 2)`` that grows by at most ``g`` per unit arc length: h_i <= h_j + g s_ij,
+    s_ij the arc length between nodes i and j the shorter way round."""
+    seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)              # edge i -> i+1
+    if np.all(h == h[0]):
+        return h
+    n = h.shape[0]
+    start = int(np.argmin(h))
+    order = (start + np.arange(n + 1)) % n
+    out = h.astype(np.float64).copy()
+    for _ in range(2):             # once round each way from the smallest, twice to close
+        for a, b in zip(order[:-1], order[1:]):                       # forward: a -> b
+            out[b] = min(out[b], out[a] + g * seg[a])
+        for a, b in zip(order[:0:-1], order[-2::-1]):                 # backward: a -> b
+            out[b] = min(out[b], out[a] + g * seg[b])
     return out
 
 

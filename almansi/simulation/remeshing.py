@@ -3,7 +3,11 @@
 :func:`remesh_reason` says why the current mesh must go ('' when it need not): poor
 element quality (``mesh.remesh_min_angle``, ``remesh_radius_ratio``,
 ``remesh_area_change``), a particle near the periodic cut, or a surface whose node
-spacing no longer follows its target (a narrow gap, a stretched surface).
+spacing no longer follows its target (a narrow gap, a stretched surface).  The quality
+bounds are those of the case, but never above :data:`MADE_QUALITY_FRACTION` times what
+the mesher achieved on the current mesh: where a surface leaves `triangle` no better
+than the bound (it may not split surface edges), a remesh would make the same mesh
+again, and the trigger would fire at every step.
 :func:`remesh_now` plans the new mesh (the cut, which surfaces are redistributed), makes
 it with `triangle` around the current surfaces, and projects every kept time level onto
 it (:class:`~almansi.physics.projection.Projector`), so that BDF2 continues without a restart.
@@ -18,6 +22,7 @@ import numpy as np
 from almansi.errors import SolverFailure
 from almansi.geometry.gaps import choose_cut, cut_clearance, surface_targets
 from almansi.geometry.mesh import signed_areas
+from almansi.geometry.quality import min_angles, radius_ratios
 from almansi.geometry.remesh import needs_remesh, plan_remesh, remesh
 from almansi.physics.projection import Projector
 from almansi.simulation.setup import build_problem
@@ -31,6 +36,29 @@ CUT_TRIGGER = 0.1
 CUT_KEEP = 0.5
 #: a surface edge this many times longer than its target triggers a remesh
 SPACING_TRIGGER = 2.0
+#: the quality bounds are at most this fraction of the current mesh's as made (0: the
+#: case's bounds alone)
+MADE_QUALITY_FRACTION = 0.9
+
+
+def made_quality(sim) -> tuple[float, float]:
+    """Smallest angle (degrees) and radius ratio of the current mesh as it was made."""
+    mesh = sim.problem.mesh
+    cached = getattr(sim, "_made_quality", None)
+    if cached is None or cached[0] is not mesh:
+        cached = (mesh, float(min_angles(mesh).min()), float(radius_ratios(mesh).min()))
+        sim._made_quality = cached
+    return cached[1], cached[2]
+
+
+def quality_bounds(sim) -> tuple[float, float]:
+    """The smallest angle and radius ratio below which the current mesh is remeshed."""
+    m = sim.case.mesh
+    if MADE_QUALITY_FRACTION <= 0:
+        return m.remesh_min_angle, m.remesh_radius_ratio
+    angle, ratio = made_quality(sim)
+    return (min(m.remesh_min_angle, MADE_QUALITY_FRACTION * angle),
+            min(m.remesh_radius_ratio, MADE_QUALITY_FRACTION * ratio))
 
 
 def remesh_reason(sim) -> str:
@@ -40,8 +68,8 @@ def remesh_reason(sim) -> str:
         return ""
     mesh = sim.stepper.mesh_at(sim.state)
     if m.remesh_min_angle > 0 or m.remesh_radius_ratio > 0 or m.remesh_area_change > 0:
-        bad, why = needs_remesh(mesh, min_angle=m.remesh_min_angle,
-                                min_radius_ratio=m.remesh_radius_ratio,
+        min_angle, min_ratio = quality_bounds(sim)
+        bad, why = needs_remesh(mesh, min_angle=min_angle, min_radius_ratio=min_ratio,
                                 areas0=sim.areas_made, max_area_change=m.remesh_area_change)
         if bad:
             return why
