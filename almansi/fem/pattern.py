@@ -65,11 +65,32 @@ def _locate(indptr, indices, rows, cols, out):
 
 
 @njit(cache=True)
+def _transpose(n, indptr, indices):
+    """CSR structure of the transpose of an n x n pattern, ``indptr (n + 1,)``,
+    ``indices (nnz,)`` int64; the rows of the result come out with sorted columns,
+    since the rows of the input are visited in order."""
+    count = np.zeros(n + 1, dtype=np.int64)
+    for k in range(indptr[n]):
+        count[indices[k] + 1] += 1
+    t_ptr = np.cumsum(count)
+    fill = t_ptr[:-1].copy()
+    t_ind = np.empty(indptr[n], dtype=np.int64)
+    for r in range(n):
+        for k in range(indptr[r], indptr[r + 1]):
+            c = indices[k]
+            t_ind[fill[c]] = r
+            fill[c] += 1
+    return t_ptr, t_ind
+
+
+@njit(cache=True)
 def _row_columns(n, rows, cols):
     """CSR structure of the union of element blocks.
 
     rows (n_e, a), cols (n_e, b) int64, -1 padded -> (indptr (n + 1,), indices (nnz,))
-    with sorted, unique columns in each row and the diagonal always present."""
+    with sorted, unique columns in each row and the diagonal always present.  The
+    columns of a row are gathered unsorted, then sorted by transposing twice (linear
+    in nnz; no sort, whose compiled code would triple this kernel's compile time)."""
     n_e, a = rows.shape
     b = cols.shape[1]
     # elements touching each row
@@ -90,10 +111,9 @@ def _row_columns(n, rows, cols):
                 fill[r] += 1
     marker = np.full(n, -1, dtype=np.int64)
     indptr = np.zeros(n + 1, dtype=np.int64)
-    buf = np.empty(start[-1] * b + n, dtype=np.int64)   # upper bound, trimmed below
+    buf = np.empty(start[-1] * b + n, dtype=np.int64)   # upper bound
     nnz = 0
     for r in range(n):
-        row0 = nnz
         marker[r] = r
         buf[nnz] = r
         nnz += 1
@@ -105,9 +125,9 @@ def _row_columns(n, rows, cols):
                     marker[c] = r
                     buf[nnz] = c
                     nnz += 1
-        buf[row0:nnz] = np.sort(buf[row0:nnz])
         indptr[r + 1] = nnz
-    return indptr, buf[:nnz].copy()
+    t_ptr, t_ind = _transpose(n, indptr, buf)
+    return _transpose(n, t_ptr, t_ind)
 
 
 def _padded(a: np.ndarray, width: int) -> np.ndarray:

@@ -4,7 +4,9 @@ Runs the tiny one-particle case (24 surface nodes, a few steps, two particles so
 and remesh code is compiled too) in a fresh interpreter twice: first with an empty numba
 cache (the cost every new user and every CI run pays once), then with the cache warm.
 Prints the wall time of each process, of its import, of its start (import, case,
-mesh, pattern, first time step) and of the whole tiny run.
+mesh, pattern, first time step) and of the whole tiny run, and the CPU time of the
+process (user + system): compilation runs on one core, so on a shared machine the CPU
+time is the figure that compares between runs.
 
     python -m tools.bench.bench_jit [--keep-cache]
 
@@ -15,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import pathlib
+import resource
 import subprocess
 import sys
 import tempfile
@@ -50,7 +53,7 @@ plots = false
 PROBE = """
 import time, sys
 t0 = time.perf_counter()
-import almansi.simulation.engine as s
+import almansi.simulation as s
 from almansi.config import load_case
 from almansi.io.rundir import RunDirectory
 t1 = time.perf_counter()
@@ -74,14 +77,18 @@ def clear_cache() -> int:
 
 
 def one_process(case: pathlib.Path, out: pathlib.Path) -> tuple[float, ...]:
-    """Wall seconds of the process, its import, its first step (setup included) and a
-    whole run of the case through ``run`` (output and plots' code paths)."""
+    """Wall seconds of the process, its import, its first step (setup included), a
+    whole run of the case through ``run`` (output and plots' code paths), and the CPU
+    seconds of the process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     r = subprocess.run([sys.executable, "-c", PROBE, str(case), str(out)], cwd=ROOT,
                        capture_output=True, text=True, check=True)
     wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
     imp, first, body = map(float, r.stdout.split()[-3:])
-    return wall, imp, first, body
+    return wall, imp, first, body, cpu
 
 
 def main(argv=None):
@@ -103,7 +110,8 @@ def main(argv=None):
     for label, r in ((f"first run (cache {'as found' if a.keep_cache else 'empty'})", cold),
                      ("cached (median of 3)", w)):
         print(f"{label}: process {r[0]:.2f} s; import {r[1]:.2f} s, case to first step done "
-              f"{r[2]:.2f} s (start {r[1] + r[2]:.2f} s), whole run {r[3]:.2f} s")
+              f"{r[2]:.2f} s (start {r[1] + r[2]:.2f} s), whole run {r[3]:.2f} s; "
+              f"CPU {r[4]:.2f} s")
 
 
 if __name__ == "__main__":
