@@ -8,8 +8,12 @@ single-particle part of docs/validation.md from it (the notes that follow it, af
 regenerates the page from the stored record (with ``--write``; without it, it says
 whether the page is up to date).  ``--quick`` runs everything at 32 surface nodes to
 short end times (about two minutes on two cores): a check of the script, no result.
+``--parts`` reruns some parts only; with ``--write`` their figures replace those of the
+stored record, which says for each part when, with which version and with which trace
+of the solid stress it was made.
 
     python -m tools.validate.validate_single [--quick] [--write] [--report] [--jobs 2]
+                                             [--parts table1 recovery waves]
 """
 from __future__ import annotations
 
@@ -122,34 +126,70 @@ def job_waves(quick):
     return dict(f_peak=f_peak, f_theory=c / (2 * b), b=b, c=c, wall=wall)
 
 
-def run_all(quick: bool, jobs: int) -> dict:
-    """Run every part; the record of the figures."""
+#: the parts of the record, in the order they run
+PARTS = ("convergence", "ca_sweep", "table1", "recovery", "waves")
+
+
+def part_stamp() -> dict:
+    """When, with which version and with which solid-stress trace a part was made."""
+    return dict(date=datetime.date.today().isoformat(), almansi_version=__version__,
+                stress_trace=make_case().solver.stress_trace)
+
+
+def rerun_parts(stored: dict, parts, quick: bool, jobs: int) -> dict:
+    """The stored record with ``parts`` rerun (the others kept as they are)."""
+    new = run_all(quick, jobs, parts)
+    rec = dict(stored)
+    stamps = dict(stored.get("parts", {}))
+    for part in parts:
+        rec[part] = new[part]
+        stamps[part] = new["parts"][part]
+    if "convergence" in parts:
+        rec["mesh_change"], rec["tol_change"] = new["mesh_change"], new["tol_change"]
+    rec["parts"] = stamps
+    return rec
+
+
+def run_all(quick: bool, jobs: int, parts=PARTS) -> dict:
+    """Run ``parts`` (every part by default); the record of their figures."""
     q = quick
     T = 12.0
     conv = [(0.2, 0.125, 100, 1e-3, T, q), (0.2, 0.125, 150, 1e-3, T, q),
             (0.2, 0.125, 150, 3e-4, T, q), (0.2, 0.5, 150, 1e-3, T, q),
             (0.2, 0.05, 150, 1e-3, T, q)]
     sweep = [(ca, 0.125, 150, 1e-3, T if ca < 0.3 else 16.0, q) for ca in CA_SWEEP if ca != 0.2]
+    # the Ca = 0.2 row of the sweep is the 150-node row of the convergence study
+    conv_jobs = conv if set(parts) & {"convergence", "ca_sweep"} else []
     with ProcessPoolExecutor(jobs) as pool:
-        f_conv = [pool.submit(job_steady, j) for j in conv]
-        f_sweep = [pool.submit(job_steady, j) for j in sweep]
-        f_t1 = pool.submit(job_table1, q)
-        f_rec = pool.submit(job_recovery, q)
-        f_w = pool.submit(job_waves, q)
+        f_conv = [pool.submit(job_steady, j) for j in conv_jobs
+                  if "convergence" in parts or j is conv[1]]
+        f_sweep = [pool.submit(job_steady, j) for j in sweep] if "ca_sweep" in parts else []
+        f_t1 = pool.submit(job_table1, q) if "table1" in parts else None
+        f_rec = pool.submit(job_recovery, q) if "recovery" in parts else None
+        f_w = pool.submit(job_waves, q) if "waves" in parts else None
         conv_r = [f.result() for f in f_conv]
-        sweep_r = sorted([f.result() for f in f_sweep] + [conv_r[1]], key=lambda r: r["Ca"])
-        t1, rec, wv = f_t1.result(), f_rec.result(), f_w.result()
-    for r in conv_r + sweep_r:
+        ca02 = conv_r[1] if "convergence" in parts else (conv_r[0] if conv_r else None)
+        sweep_r = sorted([f.result() for f in f_sweep] + [ca02], key=lambda r: r["Ca"]) \
+            if "ca_sweep" in parts else []
+        out = {"table1": f_t1, "recovery": f_rec, "waves": f_w}
+        out = {k: f.result() for k, f in out.items() if f is not None}
+    for r in (conv_r if "convergence" in parts else []) + sweep_r:
         if "failed" not in r:
             r["un_over_ut"] = r["un"] / r["ut"]
             r["D_over_Ca"] = r["D"] / r["Ca"]
-    d100, d150, d150t = (conv_r[k].get("D", np.nan) for k in range(3))
-    wv["frequency_ratio"] = wv["f_peak"] / wv["f_theory"]
-    return dict(command=COMMAND + (" --quick" if quick else "") + " --write", quick=quick,
-                almansi_version=__version__, date=datetime.date.today().isoformat(),
-                newton_tol=make_case().newton_tolerance(), convergence=conv_r, ca_sweep=sweep_r,
-                mesh_change=abs(d100 - d150) / d150, tol_change=abs(d150 - d150t) / d150t,
-                table1=t1, recovery=rec, waves=wv)
+    if "waves" in out:
+        out["waves"]["frequency_ratio"] = out["waves"]["f_peak"] / out["waves"]["f_theory"]
+    rec = dict(command=COMMAND + (" --quick" if quick else "") + " --write", quick=quick,
+               almansi_version=__version__, date=datetime.date.today().isoformat(),
+               newton_tol=make_case().newton_tolerance(), **out,
+               parts={p: part_stamp() for p in parts})
+    if "convergence" in parts:
+        d100, d150, d150t = (conv_r[k].get("D", np.nan) for k in range(3))
+        rec.update(convergence=conv_r, mesh_change=abs(d100 - d150) / d150,
+                   tol_change=abs(d150 - d150t) / d150t)
+    if "ca_sweep" in parts:
+        rec["ca_sweep"] = sweep_r
+    return rec
 
 
 def _nan_failed(r: dict) -> dict:
@@ -158,6 +198,20 @@ def _nan_failed(r: dict) -> dict:
         return r
     return dict(r, D=np.nan, dD=np.nan, phi=np.nan, dphi=np.nan, area=np.nan,
                 un_over_ut=np.nan, D_over_Ca=np.nan, steps=0, wall=np.nan, monotone=False)
+
+
+def provenance(rec: dict) -> str:
+    """Which parts were made when, and with which trace of the solid stress (a record
+    made before the parts were stamped: all of them on its date, with the transported
+    trace, the default then)."""
+    old = dict(date=rec["date"] or "an earlier run", almansi_version=rec["almansi_version"],
+               stress_trace="transported")
+    stamps = {p: rec.get("parts", {}).get(p, old) for p in PARTS}
+    groups: dict = {}
+    for p, st in stamps.items():
+        groups.setdefault((st["date"], st["stress_trace"]), []).append(p)
+    return "Made " + "; ".join(f"{', '.join(ps)}: {d}, {tr} stress trace"
+                               for (d, tr), ps in groups.items()) + "."
 
 
 def render(rec: dict) -> str:
@@ -172,6 +226,7 @@ def render(rec: dict) -> str:
            f"d = 1, adaptive BDF2, tol 1e-3 unless stated, Newton tol "
            f"{rec['newton_tol']:g}".replace("e-0", "e-") + "). Steady values are the mean over "
            "the last 4 time units; +- is half the peak-to-peak there.", "",
+           provenance(rec), "",
            "## Ca = 0.2: convergence in mesh and time step", "",
            "| Re | surface nodes | tol | D | phi (deg) | max area error | max u.n / mean u.t | steps | wall (s) |",
            "|---|---|---|---|---|---|---|---|---|"]
@@ -238,13 +293,22 @@ def main(argv=None) -> int:
     ap.add_argument("--report", action="store_true",
                     help="only regenerate the page from the stored record")
     ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--parts", nargs="+", choices=PARTS, default=None,
+                    help="rerun these parts only (with --write: into the stored record)")
     a = ap.parse_args(argv)
     if a.quick and a.write:
         ap.error("--quick checks that the script runs; its figures are no result to --write")
     if a.report:
         rec = json.loads(RECORD.read_text())
         return 0 if update_page(DOC, lambda old: page(old, rec), a.write) else 1
-    rec = run_all(a.quick, a.jobs)
+    if a.parts and a.quick:
+        # a check of those parts: their figures, no page
+        print(json.dumps(run_all(True, a.jobs, a.parts), indent=1, default=float))
+        return 0
+    if a.parts:
+        rec = rerun_parts(json.loads(RECORD.read_text()), a.parts, False, a.jobs)
+    else:
+        rec = run_all(a.quick, a.jobs)
     print(render(rec))
     if a.write:
         RECORD.write_text(json.dumps(rec, indent=1, default=float))
