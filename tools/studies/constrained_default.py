@@ -27,6 +27,11 @@ Two parts:
     The cases above at 64 surface nodes (``--only`` some of them; ``--traces`` which
     traces), stored row by row in docs/data/robust_constrained_64.json beside the
     default-trace rows of the stored stress records (:data:`STORED`).
+``fig9``
+    The paper-resolution Ca sweep (Fig. 9) with each trace, from the stored sweep
+    tables (docs/data/ca_sweep.csv: transported, ca_sweep_constrained.csv: constrained)
+    against the precise sweep (ca_sweep_precise.csv: refined start-up, time.tol 1e-4),
+    which the constrained trace had to match within 0.2% to become the default.
 
 How a run ended (``end``): completed, or the kind of its SolverFailure -- inadmissible
 stress, min_gap (the gap thinner than ``mesh.min_gap``, its state saved), mesh inverts,
@@ -45,6 +50,7 @@ the script runs, no result; it refuses ``--write``).
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import math
 import pathlib
@@ -332,10 +338,29 @@ def report() -> str:
     return "\n".join(lines)
 
 
+def fig9_table(data: pathlib.Path = ROOT / "docs" / "data") -> str:
+    """D of the Ca sweep with each trace against the precise sweep (:data:`__doc__`)."""
+    def read(name):
+        with open(data / name, newline="") as f:
+            return {float(r["flow.Ca"]): float(r["p0_D"]) for r in csv.DictReader(f)
+                    if r["status"] == "completed"}
+    precise, trans, cons = (read(n) for n in ("ca_sweep_precise.csv", "ca_sweep.csv",
+                                              "ca_sweep_constrained.csv"))
+    lines = ["| Ca | D, precise | D, transported | rel. | D, constrained | rel. |",
+             "|---|---|---|---|---|---|"]
+    worst = 0.0
+    for ca in sorted(precise):
+        p, t, c = precise[ca], trans.get(ca, math.nan), cons.get(ca, math.nan)
+        worst = max(worst, abs(c / p - 1))
+        lines.append(f"| {ca:g} | {p:.6f} | {t:.6f} | {t / p - 1:+.3%} | {c:.6f} "
+                     f"| {c / p - 1:+.3%} |")
+    return "\n".join(lines + ["", f"largest |D constrained / D precise - 1|: {worst:.3%}"])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m tools.studies.constrained_default",
                                  description=__doc__.splitlines()[0])
-    ap.add_argument("part", choices=("reduced", "stress64", "adopt", "report"),
+    ap.add_argument("part", choices=("reduced", "stress64", "adopt", "report", "fig9"),
                     help="adopt: store the rows of unfinished stress64 runs in --workdir")
     ap.add_argument("--only", nargs="+", default=None,
                     help="stress64: these cases (default: all of STRESS64)")
@@ -352,6 +377,9 @@ def main(argv=None) -> int:
         ap.error("--quick checks that the script runs; its figures are no result to --write")
     if a.part == "report":
         print(report())
+        return 0
+    if a.part == "fig9":
+        print(fig9_table())
         return 0
     work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_robust_"))
     print(f"runs in {work}", flush=True)
