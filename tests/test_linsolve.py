@@ -425,7 +425,7 @@ def test_priority_orders_each_block_and_groups_stay_together():
 
 def test_single_precision_factors_solve_to_their_accuracy():
     """On an almansi Newton matrix single-precision factors are kept and solve to far
-    better than the 1e-3 they must reach."""
+    better than the 1e-2 they must reach."""
     A, prob = _stokes_solid_jacobian(0.125)
     b = np.random.default_rng(5).standard_normal(A.shape[0])
     s1 = make_solver("superlu", precision="single")
@@ -439,18 +439,20 @@ def test_single_precision_factors_solve_to_their_accuracy():
     assert np.array_equal(lu1.solve(b), x1)        # every solve the same function of b
 
 
-@pytest.mark.parametrize("shift", [1e-10, 1e-6])
-def test_single_precision_falls_back_to_double_when_float32_is_not_enough(shift):
-    """A Neumann Laplacian shifted at one end: singular once rounded to float32 (1e-10),
-    or so ill-conditioned that the float32 solve has no correct digit (1e-6).  Either
-    way the matrix is factored in double and solved accurately."""
-    n = 40
+def _shifted_neumann(shift, n=40):
     A = sp.diags([np.full(n - 1, -1.0), np.full(n, 2.0), np.full(n - 1, -1.0)],
                  [-1, 0, 1]).tolil()
     A[0, 0] = 1.0 + shift
     A[n - 1, n - 1] = 1.0
-    A = A.tocsr()
-    b = np.linspace(-1.0, 1.0, n)
+    return A.tocsr(), np.linspace(-1.0, 1.0, n)
+
+
+@pytest.mark.parametrize("shift", [1e-10, 1e-7])
+def test_single_precision_falls_back_to_double_when_float32_is_not_enough(shift):
+    """A Neumann Laplacian shifted at one end: singular once rounded to float32 (1e-10),
+    or so ill-conditioned that the float32 solve is about 10% off (1e-7).  Either way
+    the matrix is factored in double and solved accurately."""
+    A, b = _shifted_neumann(shift)
     solver = make_solver("superlu", precision="single", ordering="natural", scale=0)
     lu = solver.factor(A)
     x = lu.solve(b)
@@ -458,6 +460,26 @@ def test_single_precision_falls_back_to_double_when_float32_is_not_enough(shift)
     assert _rel(A, x, b) < 1e-6
     with pytest.raises(LinearSolverError, match="precision"):
         make_solver("superlu", precision="half")
+
+
+def test_single_precision_keeps_a_float32_error_below_its_threshold():
+    """At a shift of 1e-6 the float32 solve is good to about 4e-3: above the former
+    threshold (1e-3), below SINGLE_RTOL = 1e-2, so the single factors are kept (the
+    error only slows the modified Newton iteration by that much)."""
+    from almansi.solve.superlu import SINGLE_RTOL
+    A, b = _shifted_neumann(1e-6)
+    x_ref = make_solver("superlu", precision="double", ordering="natural",
+                        scale=0).factor(A).solve(b)
+    lu = make_solver("superlu", precision="single", ordering="natural", scale=0).factor(A)
+    x = lu.solve(b)
+    err = np.abs(x - x_ref).max() / np.abs(x_ref).max()
+    assert SINGLE_RTOL == 1e-2
+    assert lu.precision == "single"
+    assert 1e-3 < err < SINGLE_RTOL
+    strict = make_solver("superlu", precision="single", ordering="natural", scale=0,
+                         single_rtol=1e-3).factor(A)
+    strict.solve(b)
+    assert strict.precision == "double"
 
 
 def test_single_precision_newton_reaches_the_same_state():

@@ -80,9 +80,13 @@ class NewtonSolver:
         it had been factored by an earlier call (counted in no statistics)."""
         self._factor, self._matrix, self._pattern_id = self.linear.factor(A), A, pattern_id
 
-    def solve(self, assemble, U: np.ndarray, pattern_id: int = 0):
+    def solve(self, assemble, U: np.ndarray, pattern_id: int = 0, shift=None):
         """Iterate from ``U`` (updated in place); ``assemble(U, jacobian: bool) -> (A, R)``
         (A may be None when the Jacobian is not asked for).
+
+        ``shift``, optional ``(positions, values)``: added to the stored values of every
+        Jacobian before it is factored (a copy; the residual is untouched, so the root
+        is that of R), see :func:`almansi.solve.regularize.stokes_shift`.
 
         Returns :class:`NewtonStats`.  Raises :class:`NewtonFailure`.
         """
@@ -99,6 +103,9 @@ class NewtonSolver:
             if not np.isfinite(r):
                 raise NewtonFailure("residual is not finite")
             if need_factor:
+                if shift is not None:
+                    A = A.copy()
+                    A.data[shift[0]] += shift[1]
                 self._factor, self._matrix = self.linear.factor(A), A
                 stats.factorizations += 1
                 self.total_factorizations += 1

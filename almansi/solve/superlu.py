@@ -34,8 +34,12 @@ DIAG_PIVOT_THRESH = 0.001
 #: Ruiz equilibration sweeps before factoring.
 RUIZ_SWEEPS = 2
 #: Largest relative error of a single-precision solve (one refinement step measures it)
-#: before the matrix is refactored in double precision.
-SINGLE_RTOL = 1e-3
+#: before the matrix is refactored in double precision.  The error only adds to the
+#: contraction rate of the modified Newton iteration (which refactors above 0.5); the
+#: Stokes scene's matrices, with the pseudo-mass of almansi.solve.regularize, measure
+#: 7e-5 to 5e-3 at 64-150 surface nodes (docs/notes/2026-12-17-stokes-cost.md), those of
+#: Re > 0 about 1e-5.
+SINGLE_RTOL = 1e-2
 
 
 def _ruiz_scaling(data, maps, n, sweeps):

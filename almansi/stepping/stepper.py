@@ -34,6 +34,7 @@ from almansi.geometry.curved import folded_elements, surface_midpoints
 from almansi.physics.problem import FlowProblem
 from almansi.geometry.mesh import signed_areas
 from almansi.solve.newton import NewtonSolver
+from almansi.solve.regularize import stokes_shift
 from almansi.config.registry import GEOMETRY_MODES
 from almansi.stepping.schemes import scheme
 from almansi.errors import NewtonFailure, StepRejected
@@ -89,6 +90,8 @@ class Stepper:
         self.problem = problem
         self.newton = newton
         newton.linear.set_coordinates(**problem.ordering_hints())
+        # Re = 0: a pseudo-mass on the solid's velocity rows, in the factored matrix only
+        self.jacobian_shift = stokes_shift(problem)
         self.scheme_name = scheme_name
         self.coeffs = scheme(scheme_name)
         self.moving = problem.mesh.n_particles > 0
@@ -175,7 +178,7 @@ class Stepper:
                 assemble = lambda V, jac=True: prob.assemble(V, t_new, a0, hist, Wm,
                                                              vertices=X_pred, jacobian=jac)
         try:
-            stats = self.newton.solve(assemble, U, id(prob.pattern))
+            stats = self.newton.solve(assemble, U, id(prob.pattern), shift=self.jacobian_shift)
         except NewtonFailure as exc:
             raise StepRejected(f"Newton failed at t = {t_new:.6g} (dt = {dt:.3g}): {exc}") from exc
         X_new = state.X
