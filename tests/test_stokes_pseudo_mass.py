@@ -110,3 +110,21 @@ def test_the_newton_root_does_not_move():
     scale = 1.0 + np.abs(U0).max()
     assert np.abs(U1 - U0).max() <= 10 * tol * scale
     assert n0 < n1 <= 2 * n0
+
+
+def test_a_restored_stokes_run_continues_bit_for_bit(tmp_path):
+    """The factored matrix a checkpoint stores carries the pseudo-mass, and a problem
+    rebuilt from the checkpoint gets the same shift (from the mesh as made), so a
+    restored Re = 0 run continues exactly as the original."""
+    from almansi.simulation.checkpoint import load, save, snapshot
+
+    sim = _sim(0.0)
+    sim.advance_to(0.05)
+    save(tmp_path / "checkpoint.npz", snapshot(sim))
+    back = Simulation.restore(sim.case, load(tmp_path / "checkpoint.npz"))
+    pa, pb = sim.stepper.jacobian_shift, back.stepper.jacobian_shift
+    assert np.array_equal(pa[0], pb[0]) and np.array_equal(pa[1], pb[1])
+    for s in (sim, back):
+        s.advance_to(0.15)
+    assert sim.state.step == back.state.step > 5
+    assert np.array_equal(sim.state.U, back.state.U)
