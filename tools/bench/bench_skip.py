@@ -208,8 +208,8 @@ def main(argv=None):
     r0, r1 = res["runs"][0], res["runs"][-1]
     if a.without_pseudo_mass:
         rx = res["runs"][1]
-        print(f"Re = 0, pseudo-mass against the exact Jacobian: {rx['wall_s'] / r0['wall_s']:.2f}x "
-              f"faster; D differs by {abs(r0['D'] / rx['D'] - 1):.1e}")
+        print(f"Re = 0 wall time with the pseudo-mass / with the exact Jacobian: "
+              f"{r0['wall_s'] / rx['wall_s']:.2f}; D differs by {abs(r0['D'] / rx['D'] - 1):.1e}")
     print(f"Re = 0 against Re = 0.125: D differs by {abs(r0['D'] / r1['D'] - 1):.2%}; "
           f"{r1['steps'] / r0['steps']:.2f}x the steps and {r1['wall_s'] / r0['wall_s']:.2f}x "
           f"the wall time at Re = 0.125")
