@@ -33,6 +33,18 @@ spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
 the surface bends so sharply that the polygon turns by more than that angle at a node.
 Away from gaps and sharp bends this is equal arc-length spacing, so the tips of an
 elongated particle keep their resolution; near a closing gap the nodes gather into it.
+Where the target is refined (h below :data:`REFINED_BELOW` times the base spacing
+somewhere on the surface) two more terms keep the nodes with the shape.  (1) The relaxation time is shortened in
+proportion to h, down to 1/:data:`RELAX_SPEEDUP` of ``relax_time``: the lag of a node
+behind its target, counted in nodes, is the relaxation time times the rate at which
+the shape moves through the nodes, and at a sharpening tip that rate is largest where
+the nodes are finest.  (2) With :data:`FOLLOW_STRETCH`, the tangential velocity that
+makes every edge grow at the same relative rate (:func:`uniform_stretch_velocity`):
+normal motion alone stretches the edges at the rate kappa v_n, which at an advancing
+tip (kappa ~ 60, v_n ~ 0.2 at Ca = 1.5) doubles them within 0.1 time units; with it
+the node distribution moves with the shape and the relaxation only has to follow the
+change of the targets.  Without the two, at Ca = 1.5 the tip edges doubled between
+remeshes, which came every 4-20 steps (docs/notes/2026-12-17-large-ca-step.md).
 Edges stay straight: a midpoint moves with the mean of its two vertices (on curved
 surfaces, ``mesh.curved_surfaces``, a surface midpoint follows the cubic through its
 neighbouring vertices, almansi/curved.py). Positions
@@ -52,6 +64,18 @@ from almansi.geometry.curved import loop_area_rate, loop_flux
 from almansi.geometry.gaps import surface_targets
 from almansi.geometry.mesh import Mesh, signed_areas
 from almansi.config.registry import SURFACE_NORMALS
+
+#: where the target spacing h is refined below the base spacing, the surface nodes
+#: relax over ``relax_time * max(h / base, 1 / RELAX_SPEEDUP)`` (1: ``relax_time``
+#: everywhere; module docstring)
+RELAX_SPEEDUP = 4.0
+#: where the target is refined, add the tangential velocity that keeps the node
+#: distribution as the shape moves (:func:`uniform_stretch_velocity`)
+FOLLOW_STRETCH = True
+#: ... both only on a surface whose target spacing somewhere is below this fraction of
+#: the base spacing (a sharp tip or a narrow gap; the ellipses of Ca <= 0.5 at 64 nodes
+#: are not, so that their runs stay as they were)
+REFINED_BELOW = 0.5
 
 
 def vertex_normals(points: np.ndarray) -> np.ndarray:
@@ -90,6 +114,28 @@ def upwind_normals(points: np.ndarray, ct: np.ndarray) -> np.ndarray:
     T = np.einsum("na,nad->nd", d, points[idx])
     nrm = np.stack([T[:, 1], -T[:, 0]], axis=1)
     return nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+
+
+def uniform_stretch_velocity(P: np.ndarray, n: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Tangential velocity ``(n_s, 2)`` (along the chord tangents of ``n``) that, added
+    to the vertex velocities ``w (n_s, 2)`` of the polygon ``P (n_s, 2)``, makes every
+    edge grow at the same relative rate, with no net rotation of the node set: the
+    node distribution along the surface is kept as the shape moves (a tip that
+    advances pulls its nodes along instead of stretching its edges)."""
+    N = P.shape[0]
+    e = np.roll(P, -1, 0) - P
+    ln = np.linalg.norm(e, axis=1)
+    eh = e / ln[:, None]
+    t = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    rate = np.sum((np.roll(w, -1, 0) - w) * eh, 1)                    # d l_i / dt
+    i = np.arange(N)
+    A = np.zeros((N + 1, N + 1))
+    A[i, (i + 1) % N] += np.sum(np.roll(t, -1, 0) * eh, 1)
+    A[i, i] -= np.sum(t * eh, 1)
+    A[i, N] = -ln
+    A[N, :N] = 1.0
+    tau = np.linalg.solve(A, np.concatenate([-rate, [0.0]]))[:N]
+    return tau[:, None] * t
 
 
 def particle_mean_velocity(mesh: Mesh, vel_nodes: np.ndarray) -> np.ndarray:
@@ -206,7 +252,11 @@ class MeshMotion:
             n = vertex_normals(P)
             half_chord = 0.5 * np.linalg.norm(np.roll(P, -1, 0) - np.roll(P, 1, 0), axis=1)
             h = None if targets is None else targets[k]
-            slide = self._spacing_velocity(P, n, h) if self.relax_time > 0 else np.zeros_like(P)
+            base = None if self.base_spacing is None else float(self.base_spacing[k])
+            refined = (h is not None and base is not None
+                       and float(np.min(h)) < REFINED_BELOW * base)
+            slide = (self._spacing_velocity(P, n, h, base if refined else None)
+                     if self.relax_time > 0 else np.zeros_like(P))
             if self.normals == "upwind":
                 tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
                 ct = np.sum((vel_nodes[s] - V[k] - slide) * tangent, 1)
@@ -229,6 +279,8 @@ class MeshMotion:
                 per_normal = np.sum(half_chord)
             # a uniform normal correction matches the area rate to the material flux
             w += ((flux - rate) / per_normal) * n
+            if FOLLOW_STRETCH and refined:
+                w += uniform_stretch_velocity(P, n, w - slide)
             out.append(w)
         return np.vstack(out) if out else np.zeros((0, 2))
 
@@ -241,13 +293,16 @@ class MeshMotion:
         return surface_targets(polys, mesh.L, mesh.H, self.gap_elements, self.base_spacing,
                                self.max_turn)
 
-    def _spacing_velocity(self, P: np.ndarray, n: np.ndarray, h=None) -> np.ndarray:
+    def _spacing_velocity(self, P: np.ndarray, n: np.ndarray, h=None,
+                          base: float | None = None) -> np.ndarray:
         """Tangential velocity that relaxes the surface nodes over ``relax_time``
         towards equidistribution of ``int ds / h`` (``h (n_s,)`` the target spacing at
         the nodes; None: equal arc length), with no net rotation of the node set.
         Tangential motion leaves the shape and (to first order) the polygon area
         unchanged; it only keeps the surface resolution from collecting on the flanks
-        while the tips of an elongated particle empty."""
+        while the tips of an elongated particle empty.  Where the target is refined
+        below the ``base`` spacing the relaxation time is shortened in proportion,
+        ``relax_time * max(h / base, 1 / RELAX_SPEEDUP)`` (module docstring)."""
         seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)          # edge i -> i+1
         if h is None:
             h = np.ones(P.shape[0])
@@ -255,6 +310,8 @@ class MeshMotion:
         m = np.concatenate([[0.0], np.cumsum(seg[:-1] / h_edge[:-1])])
         target = np.arange(P.shape[0]) * (np.sum(seg / h_edge) / P.shape[0])
         off = (m - target) * h                                        # arc length
+        if base is not None and RELAX_SPEEDUP > 1:
+            off = off * np.minimum(RELAX_SPEEDUP, base / np.minimum(h, base))
         off -= off.mean()
         tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
         return -(off / self.relax_time)[:, None] * tangent

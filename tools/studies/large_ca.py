@@ -55,9 +55,16 @@ WINDOW = criteria.STEADY_WINDOW
 #: the variants of ``compare``: name -> {module path: {constant: value}}; "before"
 #: is the geometry as it was before the cure, "after" the present defaults
 GAPS, REMESHING = "almansi.geometry.gaps", "almansi.simulation.remeshing"
+ALE = "almansi.geometry.ale"
 VARIANTS: dict[str, dict] = {
     "before": {GAPS: {"CURVATURE_FLOOR": 0.25, "TARGET_GRADING": 0.0},
-               REMESHING: {"MADE_QUALITY_FRACTION": 0.0}},
+               REMESHING: {"MADE_QUALITY_FRACTION": 0.0},
+               ALE: {"RELAX_SPEEDUP": 1.0, "FOLLOW_STRETCH": False}},
+    # the defaults of 647115c (the first cure), before the tip relaxation
+    "uniform-relax": {ALE: {"RELAX_SPEEDUP": 1.0, "FOLLOW_STRETCH": False}},
+    # the faster relaxation at refined targets alone, without the tangential velocity
+    # that keeps the node distribution as the shape moves
+    "tip-relax": {ALE: {"FOLLOW_STRETCH": False}},
     "graded": {GAPS: {"CURVATURE_FLOOR": 0.25}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0}},
     "floor": {GAPS: {"TARGET_GRADING": 0.0}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0}},
     "after": {}}
@@ -114,7 +121,9 @@ class ErrorParts:
         for name, sl in zip(names, ec.slots):
             pred = sum(wk * sk.U[sl] for wk, sk in zip(w, s))
             scale = ec.tol * max(1.0, float(np.max(np.abs(new.U[sl]))))
-            out[name] = factor * float(np.max(np.abs(new.U[sl] - pred))) / scale
+            e = np.abs(new.U[sl] - pred)
+            out[name] = factor * float(e.max()) / scale
+            out[name + "_index"] = int(sl[int(np.argmax(e))])
         sv = ec.surface
         pred = sum(wk * sk.X[sv] for wk, sk in zip(w, s))
         e = np.abs(new.X[sv] - pred).max(1)
@@ -191,6 +200,20 @@ def worst_triangle(sim) -> str:
             f"{float(polar_angle(sim, xy)):.0f} deg")
 
 
+def velocity_site(sim, index: int) -> tuple[float, float]:
+    """Polar angle and distance from the surface (negative inside the particle) of the
+    velocity unknown ``index`` (either component) of ``sim``'s current mesh."""
+    mesh = sim.stepper.mesh_at(sim.state)
+    dof = index % mesh.n_vel
+    node = int(np.flatnonzero(mesh.vel_dof == dof)[0])
+    xy = mesh.nodes[node]
+    P = mesh.vertices[mesh.surfaces[0]]
+    from matplotlib.path import Path
+    dist = float(np.min(np.linalg.norm(P - xy, axis=1)))
+    inside = bool(Path(P).contains_point(xy))
+    return float(polar_angle(sim, xy)), -dist if inside else dist
+
+
 class Watch:
     """``on_step`` observer of :func:`watch`: counts per interval."""
 
@@ -201,7 +224,7 @@ class Watch:
         self.events = []
 
     def reset(self):
-        self.dts, self.limit, self.angles = [], Counter(), []
+        self.dts, self.limit, self.angles, self.v_where = [], Counter(), [], []
 
     def __call__(self, sim):
         if sim.state.step != self.step:
@@ -214,6 +237,8 @@ class Watch:
                 if kind == "surface":
                     mesh = sim.stepper.mesh_at(sim.state)
                     self.angles.append(float(polar_angle(sim, mesh.vertices[p["surface_vertex"]])))
+                if kind == "velocity":
+                    self.v_where.append(velocity_site(sim, p["velocity_index"]))
         if sim.remeshes != self.remeshes:
             self.remeshes = sim.remeshes
             self.events.append((sim.state.t, sim.state.step, sim.last_remesh_reason))
@@ -254,7 +279,7 @@ def watch(a) -> int:
     t0 = time.perf_counter()
     print(f"# Ca = {a.ca}, {a.nodes} nodes, variant {a.variant}, " + " ".join(a.set))
     print(f"{'t':>6} {'steps':>6} {'dt med':>8} {'dt min':>8} {'D':>7} {'rm':>3} "
-          f"{'limit v/s/x':>12} {'x angle':>7} {'rejected':>24} {'nodes':>5} "
+          f"{'limit v/s/x':>12} {'x angle':>7} {'v at (deg, dist)':>16} {'rejected':>24} {'nodes':>5} "
           f"{'seg min':>7} {'seg max':>7} {'tip/tg':>6} {'wall':>5}", flush=True)
     n = int(round(a.t_end / a.sample))
     for i in range(1, n + 1):
@@ -266,10 +291,16 @@ def watch(a) -> int:
         sr = surface_report(sim)
         lim = "/".join(str(w.limit[k]) for k in ("velocity", "stress", "surface"))
         ang = f"{np.median(w.angles):7.0f}" if w.angles else "      -"
+        if w.v_where:
+            va = np.array(w.v_where)
+            tipish = np.minimum(va[:, 0], 180 - va[:, 0])
+            vat = f"{np.median(tipish):6.0f} {np.median(va[:, 1]):+9.4f}"
+        else:
+            vat = f"{'-':>16}"
         rj = ",".join(f"{k}:{v}" for k, v in sorted(rej.counts.items())) or "-"
         print(f"{sim.state.t:6.2f} {sim.state.step:6d} {np.median(w.dts):8.2e} "
               f"{min(w.dts):8.2e} {sim.row(0.0)['p0_D']:7.4f} {sim.remeshes:3d} {lim:>12} "
-              f"{ang} {rj:>24} {sr['nodes']:5d} {sr['seg_min']:7.4f} {sr['seg_max']:7.4f} "
+              f"{ang} {vat} {rj:>24} {sr['nodes']:5d} {sr['seg_min']:7.4f} {sr['seg_max']:7.4f} "
               f"{sr['tip_ratio']:6.2f} {time.perf_counter() - t0:5.0f}", flush=True)
         rej.counts.clear()
         w.reset()
