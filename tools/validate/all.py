@@ -1,5 +1,5 @@
 """Rerun the whole validation: validate_single, validate_multi (every part), the stress
-tests (every test) and the oscillatory moduli, then regenerate their tables in docs/ from
+tests (every test), the steady rheology and the oscillatory moduli, then regenerate their tables in docs/ from
 docs/data/.
 
     python -m tools.validate.all [--quick] [--write]     # run everything (hours; --quick: minutes)
@@ -23,6 +23,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[2]
 STEPS = (("tools.validate.validate_single", [], ["--report"]),
          ("tools.validate.validate_multi", ["all"], ["report"]),
          ("tools.validate.stress", ["all"], ["report"]),
+         ("tools.validate.rheology", ["--workers", "2"], ["--report"]),
          ("tools.validate.oscillatory", [], ["--report"]))
 
 

@@ -1,14 +1,18 @@
 """Rheology of one elastic particle in the sheared channel (Re = 0): the rigid limit
 against confinement, and the intrinsic viscosity and N1 against Ca.
 
-    python -m tools.validate.rheology [--nodes 64] [--quick] [--write]
+    python -m tools.validate.rheology [--nodes 64] [--quick] [--write] [--parts ca] [--workers 2]
+    python -m tools.validate.rheology --report [--write]
 
 ``confinement``: Ca = 1e-3 (nearly rigid) in H/d = 4, 8, 16, 32 (L = 2H), the intrinsic
 viscosity [eta] = (eta_eff - 1) / phi averaged over the second half of the run, and its
 extrapolation to unbounded shear by a straight line in (d/H)^2 through the two widest
 channels (the wall correction of a force-free particle's stresslet falls as (d/H)^2);
-the unbounded 2-D rigid-disc value is 2.  ``ca``: Ca = 0.02 ... 0.5 at H/d = 8.
+the unbounded 2-D rigid-disc value is 2.  ``ca``: Ca = 0.02, 0.1, 0.2, 0.5 and 1.0 at H/d = 8, 16 and
+32, and at each Ca [eta] and N1 / phi extrapolated to unbounded shear as above.
 Averages and their batch-means errors as in summary.json (almansi/io/rheology.py).
+``--parts`` reruns one study and keeps the stored record of the other; ``--workers``
+runs that many cases at a time.
 
 ``--write`` stores docs/data/rheology_confinement.json and docs/data/rheology_ca.json
 and regenerates the table in docs/validation.md between ``<!-- rheology:start -->`` and
@@ -22,11 +26,12 @@ import datetime
 import json
 import pathlib
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from almansi import __version__
-from almansi.config import case_from_dict
+from almansi.config import Case, case_from_dict
 from almansi.io.rheology import rheology_averages
 from almansi.validation.runs import integrate
 from tools.validate.docs import replace_between, update_page
@@ -56,12 +61,24 @@ def one(H: float, Ca: float, nodes: int, t_end: float) -> dict:
                 t_from=r["t_from"], t_to=r["t_to"], wall_seconds=wall)
 
 
-def extrapolate(rows: list[dict]) -> float:
-    """[eta] at d/H -> 0: the line in (d/H)^2 through the two widest channels."""
+def extrapolate(rows: list[dict], key: str = "intrinsic_viscosity") -> float:
+    """``key`` ([eta] by default) at d/H -> 0: the line in (d/H)^2 through the two widest
+    channels."""
     a, b = sorted(rows, key=lambda r: r["H"])[-2:]
     xa, xb = 1 / a["H"] ** 2, 1 / b["H"] ** 2
-    ya, yb = a["intrinsic_viscosity"], b["intrinsic_viscosity"]
+    ya, yb = a[key], b[key]
     return float(yb - xb * (ya - yb) / (xa - xb))
+
+
+def unbounded(rows: list[dict]) -> list[dict]:
+    """At each Ca with two or more channel heights: [eta] and N1 / phi extrapolated."""
+    out = []
+    for Ca in sorted({r["Ca"] for r in rows}):
+        at = [r for r in rows if r["Ca"] == Ca]
+        if len({r["H"] for r in at}) >= 2:
+            out.append(dict(Ca=Ca, intrinsic_viscosity=extrapolate(at),
+                            N1_over_phi=extrapolate(at, "N1_over_phi")))
+    return out
 
 
 def render(conf: dict, ca: dict) -> str:
@@ -77,15 +94,36 @@ def render(conf: dict, ca: dict) -> str:
                      f"{r['wall_seconds']:.0f} |")
     lines += ["", f"Extrapolated to unbounded shear (line in (d/H)^2 through the two widest "
                   f"channels): [eta] = {conf['extrapolated']:.4f} (the 2-D rigid disc: 2).",
-              "", f"Against Ca (H/d = {ca['rows'][0]['H']:g}, {ca['nodes']} surface nodes; "
-                  f"`{ca['command']}`, {ca['date']}, {ca['total_seconds']:.0f} s):", "",
-              "| Ca | D | [eta] | error | N1 | N1 error | N1 / phi | wall (s) |",
-              "|---|---|---|---|---|---|---|---|"]
-    for r in ca["rows"]:
-        lines.append(f"| {r['Ca']:g} | {r['D']:.4f} | {r['intrinsic_viscosity']:.4f} | "
+              "", f"Against Ca (H/d = {', '.join(f'{h:g}' for h in sorted({r['H'] for r in ca['rows']}))}, "
+                  f"{ca['nodes']} surface nodes; `{ca['command']}`, {ca['date']}, "
+                  f"{ca['total_seconds']:.0f} s{', ' + ca['stress_trace'] + ' stress trace' if 'stress_trace' in ca else ''}):", "",
+              "| Ca | H / d | D | [eta] | error | N1 | N1 error | N1 / phi | wall (s) |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for r in sorted(ca["rows"], key=lambda r: (r["Ca"], r["H"])):
+        lines.append(f"| {r['Ca']:g} | {r['H']:g} | {r['D']:.4f} | {r['intrinsic_viscosity']:.4f} | "
                      f"{r['intrinsic_viscosity_err']:.1e} | {r['N1']:.3e} | "
                      f"{r['N1_err']:.1e} | {r['N1_over_phi']:.4f} | {r['wall_seconds']:.0f} |")
+    ext = unbounded(ca["rows"])
+    if ext:
+        lines += ["", "Extrapolated to unbounded shear at each Ca (line in (d/H)^2 through the "
+                      "two widest channels):", "", "| Ca | [eta] | N1 / phi |", "|---|---|---|"]
+        lines += [f"| {r['Ca']:g} | {r['intrinsic_viscosity']:.4f} | {r['N1_over_phi']:.4f} |"
+                  for r in ext]
     return "\n".join(lines) + "\n"
+
+
+def _one(args):
+    return one(*args)
+
+
+def run_cases(cases, workers: int, say) -> list[dict]:
+    """``one`` for each (H, Ca, nodes, t_end) of ``cases``, ``workers`` at a time."""
+    rows = []
+    with ProcessPoolExecutor(workers) as pool:
+        for r in pool.map(_one, cases):
+            say(r)
+            rows.append(r)
+    return rows
 
 
 def main(argv=None):
@@ -93,42 +131,66 @@ def main(argv=None):
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, default=64)
     ap.add_argument("--quick", action="store_true", help="24 nodes to t = 1: a check")
+    ap.add_argument("--parts", nargs="+", choices=("confinement", "ca"),
+                    default=["confinement", "ca"],
+                    help="the studies to run (with --write the other's record is kept)")
+    ap.add_argument("--workers", type=int, default=1, help="cases run at a time")
     ap.add_argument("--write", action="store_true",
                     help="store docs/data/rheology_*.json and regenerate docs/validation.md")
+    ap.add_argument("--report", action="store_true",
+                    help="only regenerate the table from the stored records (with --write)")
     a = ap.parse_args(argv)
+    if a.report:
+        table = render(json.loads((DATA / "rheology_confinement.json").read_text()),
+                       json.loads((DATA / "rheology_ca.json").read_text()))
+        return 0 if update_page(PAGE, lambda old: replace_between(old, BEGIN, END, table),
+                                write=a.write) else 1
     if a.quick and a.write:
         ap.error("--quick checks that the script runs; its figures are no result to --write")
     nodes = 24 if a.quick else a.nodes
     heights = (4.0, 8.0) if a.quick else (4.0, 8.0, 16.0, 32.0)
-    cas = (0.1, 0.5) if a.quick else (0.02, 0.05, 0.1, 0.2, 0.5)
+    ca_heights = (8.0,) if a.quick else (8.0, 16.0, 32.0)
+    cas = (0.1, 0.5) if a.quick else (0.02, 0.1, 0.2, 0.5, 1.0)
     t_rigid, t_ca = (1.0, 1.0) if a.quick else (4.0, 12.0)
     cmd = f"python -m tools.validate.rheology --nodes {nodes} --write"
     stamp = dict(command=cmd, nodes=nodes, almansi_version=__version__,
-                 date=datetime.date.today().isoformat())
-    t0 = time.perf_counter()
-    rows = []
-    for H in heights:
-        rows.append(one(H, 1e-3, nodes, t_rigid))
-        print(f"H/d = {H:g}: [eta] = {rows[-1]['intrinsic_viscosity']:.5f} +- "
-              f"{rows[-1]['intrinsic_viscosity_err']:.1e}, N1/phi = "
-              f"{rows[-1]['N1_over_phi']:.5f} ({rows[-1]['wall_seconds']:.0f} s)", flush=True)
-    conf = dict(stamp, rows=rows, extrapolated=extrapolate(rows),
-                total_seconds=time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    rows = []
-    for Ca in cas:
-        rows.append(one(8.0, Ca, nodes, t_ca))
-        print(f"Ca = {Ca:g}: D = {rows[-1]['D']:.4f}, [eta] = "
-              f"{rows[-1]['intrinsic_viscosity']:.5f}, N1 = {rows[-1]['N1']:.4e} "
-              f"({rows[-1]['wall_seconds']:.0f} s)", flush=True)
-    ca = dict(stamp, rows=rows, total_seconds=time.perf_counter() - t0)
+                 date=datetime.date.today().isoformat(),
+                 stress_trace=Case().solver.stress_trace)
+
+    def rigid(r):
+        print(f"H/d = {r['H']:g}: [eta] = {r['intrinsic_viscosity']:.5f} +- "
+              f"{r['intrinsic_viscosity_err']:.1e}, N1/phi = {r['N1_over_phi']:.5f} "
+              f"({r['wall_seconds']:.0f} s)", flush=True)
+
+    def soft(r):
+        print(f"Ca = {r['Ca']:g}, H/d = {r['H']:g}: D = {r['D']:.4f}, [eta] = "
+              f"{r['intrinsic_viscosity']:.5f}, N1 = {r['N1']:.4e} ({r['wall_seconds']:.0f} s)",
+              flush=True)
+
+    if "confinement" in a.parts:
+        t0 = time.perf_counter()
+        rows = run_cases([(H, 1e-3, nodes, t_rigid) for H in heights], a.workers, rigid)
+        conf = dict(stamp, rows=rows, extrapolated=extrapolate(rows),
+                    total_seconds=time.perf_counter() - t0)
+    else:
+        conf = json.loads((DATA / "rheology_confinement.json").read_text())
+    if "ca" in a.parts:
+        t0 = time.perf_counter()
+        rows = run_cases([(H, Ca, nodes, t_ca) for H in ca_heights for Ca in cas],
+                         a.workers, soft)
+        ca = dict(stamp, rows=rows, unbounded=unbounded(rows),
+                  total_seconds=time.perf_counter() - t0)
+    else:
+        ca = json.loads((DATA / "rheology_ca.json").read_text())
     table = render(conf, ca)
     print(table)
     if a.write:
-        (DATA / "rheology_confinement.json").write_text(json.dumps(conf, indent=1))
-        (DATA / "rheology_ca.json").write_text(json.dumps(ca, indent=1))
+        if "confinement" in a.parts:
+            (DATA / "rheology_confinement.json").write_text(json.dumps(conf, indent=1))
+        if "ca" in a.parts:
+            (DATA / "rheology_ca.json").write_text(json.dumps(ca, indent=1))
         update_page(PAGE, lambda old: replace_between(old, BEGIN, END, table), write=True)
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
