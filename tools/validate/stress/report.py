@@ -18,7 +18,8 @@ TITLES = {"ca": "Large capillary numbers", "re": "Large Reynolds numbers",
           "long": "Long tank-treading run", "perturb": "Perturbed initial mesh"}
 
 #: what a title adds for a test shown with tagged records beside it
-TAG_TITLES = {("ca", ""): ", default settings",
+TAG_TITLES = {("ca", ""): ", default settings (2026-12-16)",
+              ("ca", "nodes64"): ", the current defaults at 64 surface nodes",
               ("ca", "startup2"): ", refined start-up (`mesh.startup_refine = 2`)",
               ("ca", "startup2_tol4"): ", refined start-up and `time.tol = 1e-4`"}
 
@@ -90,6 +91,7 @@ def section(rec: dict) -> list[str]:
              f"`{command(rec)}` ({rec['nodes']} surface nodes, far size "
              f"{m['far_size']:g}, grading {m['grading']:g}"
              + (f"; t_end {rec['t_end']:g}" if "t_end" in rec else "")
+             + (f"; {rec['stress_trace']} stress trace" if "stress_trace" in rec else "")
              + f"; almansi {rec['almansi_version']}, {rec['date']}): "
              f"**{'PASS' if rec['passed'] else 'FAIL'}**", ""]
     if rec["quick"]:
@@ -128,7 +130,7 @@ NOTES = "<!-- notes: kept by python -m tools.validate.stress report -->"
 LEGACY_NOTES = "<!-- notes: kept by tools/stress.py report -->"
 
 #: tagged records the report shows beside the untagged ones
-REPORTED_TAGS = {"ca": ("startup2", "startup2_tol4")}
+REPORTED_TAGS = {"ca": ("nodes64", "startup2", "startup2_tol4")}
 
 
 def command(rec: dict) -> str:
