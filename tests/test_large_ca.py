@@ -130,3 +130,130 @@ def test_ca1_at_48_nodes_stops_remeshing_once_the_shape_is_steady():
     assert sim.dt > 0.01
     n = sim.problem.mesh.surfaces[0].size
     assert 80 <= n <= 130
+
+
+def test_relaxation_is_faster_where_the_target_is_refined(monkeypatch):
+    """The tangential relaxation of the surface nodes: unchanged where the curvature
+    target is the base spacing; where it is refined to h < base, base / h x faster, at
+    most RELAX_SPEEDUP x; no net rotation of the node set."""
+    from almansi.geometry import ale
+    P = ellipse(1.0, 0.3, 60)
+    n = ale.vertex_normals(P)
+    motion = types.SimpleNamespace(relax_time=0.25)
+    monkeypatch.setattr(ale, "RELAX_SPEEDUP", 4.0)
+    base = 0.1
+    flat = np.full(60, base)
+    plain = ale.MeshMotion._spacing_velocity(motion, P, n, flat, base, flat)
+    assert np.array_equal(plain, ale.MeshMotion._spacing_velocity(motion, P, n, flat))
+    h = surface_targets([P], 16.0, 8.0, 0.0, [base], max_turn=10.0)[0]
+    assert h.min() < base / ale.RELAX_SPEEDUP
+    slow = ale.MeshMotion._spacing_velocity(motion, P, n, h)
+    fast = ale.MeshMotion._spacing_velocity(motion, P, n, h, base, h)
+    t = np.stack([-n[:, 1], n[:, 0]], 1)
+    assert abs(np.sum(fast * t)) < 1e-12 * np.abs(fast).sum()
+    # against the uniform relaxation with its offsets scaled node by node
+    seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
+    he = 0.5 * (h + np.roll(h, -1))
+    m = np.concatenate([[0.0], np.cumsum(seg[:-1] / he[:-1])])
+    off = (m - np.arange(60) * np.sum(seg / he) / 60) * h
+    scale = np.minimum(ale.RELAX_SPEEDUP, base / h)
+    expect = off * scale - np.mean(off * scale)
+    assert np.allclose(np.sum(fast * t, 1), -expect / 0.25, rtol=1e-12, atol=1e-15)
+    assert scale.max() == ale.RELAX_SPEEDUP and scale.min() == 1.0
+    assert not np.allclose(fast, slow)
+
+
+def test_uniform_stretch_velocity_keeps_the_node_distribution():
+    """uniform_stretch_velocity(): tangential, no net rotation, and with it every edge of
+    the polygon grows at the same relative rate; a tip moving outward along its axis by
+    normal motion alone stretches its edges, with it they stretch as the rest."""
+    from almansi.geometry import ale
+    P = ellipse(1.5, 0.2, 80, center=(0.0, 0.0))
+    n = ale.vertex_normals(P)
+    t = np.stack([-n[:, 1], n[:, 0]], 1)
+    rng = np.random.default_rng(5)
+    w = 0.1 * rng.normal(size=P.shape)
+    add = ale.uniform_stretch_velocity(P, n, w)
+    assert np.allclose(np.sum(add * n, 1), 0.0, atol=1e-14)
+    assert abs(np.sum(np.sum(add * t, 1))) < 1e-12
+
+    def rates(W):
+        e = np.roll(P, -1, 0) - P
+        ln = np.linalg.norm(e, axis=1)
+        return np.sum((np.roll(W, -1, 0) - W) * e / ln[:, None], 1) / ln
+    r = rates(w + add)
+    assert np.ptp(r) < 1e-10 * (1 + np.abs(r).max())
+    # the tips advancing: normal velocity x-component times the normal, as the ALE does
+    grow = (np.abs(P[:, 0]) ** 4 / 1.5 ** 4 * np.sign(P[:, 0]))[:, None] * np.c_[1.0, 0.0]
+    wn = np.sum(grow * n, 1)[:, None] * n
+    plain = rates(wn)
+    assert plain.max() > 5 * np.median(np.abs(plain))
+    kept = rates(wn + ale.uniform_stretch_velocity(P, n, wn))
+    assert np.ptp(kept) < 1e-10
+
+
+_CA15 = {}
+
+
+def ca15_48(speedup: float) -> dict:
+    """Ca = 1.5, constrained trace, 48 surface nodes, ``ale.RELAX_SPEEDUP = speedup``, to
+    t = 3.5 (the start-up), 4, 4.5 and 5: remeshes since t = 3.5, steps and surface
+    nodes at each (one run per speed-up for the tests of this module)."""
+    from almansi.geometry import ale
+    if speedup not in _CA15:
+        d = with_keys(scaled_case_table(48, 5.0), flow={"Ca": 1.5},
+                      solver={"stress_trace": "constrained"})
+        old = ale.RELAX_SPEEDUP
+        try:
+            ale.RELAX_SPEEDUP = speedup
+            sim = Simulation(case_from_dict(d, source="test"))
+            sim.advance_to(3.5)
+            early = sim.remeshes
+            out = {}
+            for t in (4.0, 4.5, 5.0):
+                sim.advance_to(t)
+                out[t] = dict(remeshes=sim.remeshes - early, steps=sim.state.step,
+                              nodes=sim.problem.mesh.surfaces[0].size)
+        finally:
+            ale.RELAX_SPEEDUP = old
+        _CA15[speedup] = out
+    return _CA15[speedup]
+
+
+def _kept_its_mesh(r: dict) -> None:
+    """The start-up of Ca = 1.5 at 48 nodes is over by t = 3.5: few remeshes and steps
+    of 0.01 or more over t = 3.5-4.5."""
+    assert r[4.5]["remeshes"] <= 3
+    assert r[4.5]["steps"] < 360
+    assert r[4.5]["steps"] - r[4.0]["steps"] < 45
+    assert 100 <= r[4.5]["nodes"] <= 150
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured with the defaults (one relaxation time "
+                   "along the surface): the nodes fall behind the advancing tips, whose "
+                   "edges double within 0.1 time units; 8 remeshes over t = 3.5-4.5 (38 "
+                   "in all), 432 steps to t = 4.5, 84 of them over t = 4-4.5 (steps of "
+                   "5e-3, set by the velocity at the tip); RELAX_SPEEDUP = 4 cures the "
+                   "start-up but slows that of Ca = 1.0 (172 steps over t = 2-4 against 84)")
+def test_ca15_at_48_nodes_keeps_its_mesh_once_the_tips_have_formed():
+    _kept_its_mesh(ca15_48(1.0))
+
+
+@pytest.mark.slow
+def test_ca15_at_48_nodes_tip_relaxation_keeps_the_mesh():
+    """With RELAX_SPEEDUP = 4 (docs/data/large_ca.json, variant tip-relax) measured 0
+    remeshes over t = 3.5-4.5 (15 before), 273 steps to t = 4.5, 24 of them over
+    t = 4-4.5, 120 surface nodes."""
+    _kept_its_mesh(ca15_48(4.0))
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured with RELAX_SPEEDUP = 4: the tips still "
+                   "lengthen (D 0.839 at t = 4.5, 0.845 at 5); a remesh at t = 4.73 (the "
+                   "minimum angle, 15 degrees) added 9 surface nodes (120 -> 129) and the "
+                   "velocity error at the tip, inside the solid, took the step to 1e-2: "
+                   "51 steps over t = 4.5-5")
+def test_ca15_at_48_nodes_no_remesh_after_the_start_up():
+    r = ca15_48(4.0)
+    assert r[5.0]["remeshes"] == 0 and r[5.0]["steps"] - r[4.5]["steps"] < 30

@@ -33,18 +33,20 @@ spacing: the base spacing, refined in narrow gaps to (gap / gap_elements)
 the surface bends so sharply that the polygon turns by more than that angle at a node.
 Away from gaps and sharp bends this is equal arc-length spacing, so the tips of an
 elongated particle keep their resolution; near a closing gap the nodes gather into it.
-Where the target is refined (h below :data:`REFINED_BELOW` times the base spacing
-somewhere on the surface) two more terms keep the nodes with the shape.  (1) The relaxation time is shortened in
-proportion to h, down to 1/:data:`RELAX_SPEEDUP` of ``relax_time``: the lag of a node
-behind its target, counted in nodes, is the relaxation time times the rate at which
-the shape moves through the nodes, and at a sharpening tip that rate is largest where
-the nodes are finest.  (2) With :data:`FOLLOW_STRETCH`, the tangential velocity that
-makes every edge grow at the same relative rate (:func:`uniform_stretch_velocity`):
-normal motion alone stretches the edges at the rate kappa v_n, which at an advancing
-tip (kappa ~ 60, v_n ~ 0.2 at Ca = 1.5) doubles them within 0.1 time units; with it
-the node distribution moves with the shape and the relaxation only has to follow the
-change of the targets.  Without the two, at Ca = 1.5 the tip edges doubled between
-remeshes, which came every 4-20 steps (docs/notes/2026-12-17-large-ca-step.md).
+Two terms for sharp tips are there but off by default (measured in
+docs/notes/2026-12-17-large-ca-step.md).  They act only where the curvature target
+falls below :data:`REFINED_BELOW` times the base spacing somewhere on the surface (a
+narrow gap alone does not count).  (1) With :data:`RELAX_SPEEDUP` > 1 the relaxation
+time is shortened in proportion to the target h, down to 1/RELAX_SPEEDUP of
+``relax_time``: the lag of a node behind its target, counted in nodes, is the
+relaxation time times the rate at which the shape moves through the nodes, largest at
+a sharpening tip where the nodes are finest.  At Ca = 1.5 (48 nodes) 4 cut the
+remeshes of the start-up from 42 to 16 and the steps to t = 5 from 509 to 324, but at
+Ca = 1.0 (64 nodes) it took 172 steps over t = 2-4 instead of 84.  (2) With
+:data:`FOLLOW_STRETCH`, the tangential velocity that makes every edge grow at the same
+relative rate (:func:`uniform_stretch_velocity`): normal motion alone stretches the
+edges at the rate kappa v_n, large at an advancing tip.  At Ca = 1.5 it cut the
+remeshes to 4 by t = 4.5, but after the fifth (t = 4.76) the step collapsed to 3e-4.
 Edges stay straight: a midpoint moves with the mean of its two vertices (on curved
 surfaces, ``mesh.curved_surfaces``, a surface midpoint follows the cubic through its
 neighbouring vertices, almansi/curved.py). Positions
@@ -61,20 +63,21 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from almansi.geometry.curved import loop_area_rate, loop_flux
-from almansi.geometry.gaps import surface_targets
+from almansi.geometry.gaps import curvature_targets, surface_targets
 from almansi.geometry.mesh import Mesh, signed_areas
 from almansi.config.registry import SURFACE_NORMALS
 
-#: where the target spacing h is refined below the base spacing, the surface nodes
-#: relax over ``relax_time * max(h / base, 1 / RELAX_SPEEDUP)`` (1: ``relax_time``
-#: everywhere; module docstring)
-RELAX_SPEEDUP = 4.0
+#: where the curvature target h is refined below the base spacing, the surface nodes
+#: relax over ``relax_time * max(h / base, 1 / RELAX_SPEEDUP)`` (1, the default:
+#: ``relax_time`` everywhere; 4 helps the start-up of Ca = 1.5 but slows that of
+#: Ca = 1.0, module docstring)
+RELAX_SPEEDUP = 1.0
 #: where the target is refined, add the tangential velocity that keeps the node
-#: distribution as the shape moves (:func:`uniform_stretch_velocity`)
-FOLLOW_STRETCH = True
-#: ... both only on a surface whose target spacing somewhere is below this fraction of
-#: the base spacing (a sharp tip or a narrow gap; the ellipses of Ca <= 0.5 at 64 nodes
-#: are not, so that their runs stay as they were)
+#: distribution as the shape moves (:func:`uniform_stretch_velocity`; off: the step
+#: collapsed with it at Ca = 1.5, module docstring)
+FOLLOW_STRETCH = False
+#: ... both only on a surface whose curvature target somewhere is below this fraction
+#: of the base spacing (a sharp tip; the quick-start ellipse is not)
 REFINED_BELOW = 0.5
 
 
@@ -253,9 +256,11 @@ class MeshMotion:
             half_chord = 0.5 * np.linalg.norm(np.roll(P, -1, 0) - np.roll(P, 1, 0), axis=1)
             h = None if targets is None else targets[k]
             base = None if self.base_spacing is None else float(self.base_spacing[k])
-            refined = (h is not None and base is not None
-                       and float(np.min(h)) < REFINED_BELOW * base)
-            slide = (self._spacing_velocity(P, n, h, base if refined else None)
+            # the tips: the curvature part of the targets (a narrow gap alone is not)
+            hc = (curvature_targets(P, base, self.max_turn)
+                  if h is not None and base is not None and self.max_turn > 0 else None)
+            refined = hc is not None and float(np.min(hc)) < REFINED_BELOW * base
+            slide = (self._spacing_velocity(P, n, h, base, hc if refined else None)
                      if self.relax_time > 0 else np.zeros_like(P))
             if self.normals == "upwind":
                 tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
@@ -294,15 +299,16 @@ class MeshMotion:
                                self.max_turn)
 
     def _spacing_velocity(self, P: np.ndarray, n: np.ndarray, h=None,
-                          base: float | None = None) -> np.ndarray:
+                          base: float | None = None, tip=None) -> np.ndarray:
         """Tangential velocity that relaxes the surface nodes over ``relax_time``
         towards equidistribution of ``int ds / h`` (``h (n_s,)`` the target spacing at
         the nodes; None: equal arc length), with no net rotation of the node set.
         Tangential motion leaves the shape and (to first order) the polygon area
         unchanged; it only keeps the surface resolution from collecting on the flanks
-        while the tips of an elongated particle empty.  Where the target is refined
-        below the ``base`` spacing the relaxation time is shortened in proportion,
-        ``relax_time * max(h / base, 1 / RELAX_SPEEDUP)`` (module docstring)."""
+        while the tips of an elongated particle empty.  With ``tip`` (the curvature
+        targets ``(n_s,)``) the relaxation time is shortened where they are below the
+        ``base`` spacing, to ``relax_time * max(tip / base, 1 / RELAX_SPEEDUP)`` (module
+        docstring)."""
         seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)          # edge i -> i+1
         if h is None:
             h = np.ones(P.shape[0])
@@ -310,8 +316,8 @@ class MeshMotion:
         m = np.concatenate([[0.0], np.cumsum(seg[:-1] / h_edge[:-1])])
         target = np.arange(P.shape[0]) * (np.sum(seg / h_edge) / P.shape[0])
         off = (m - target) * h                                        # arc length
-        if base is not None and RELAX_SPEEDUP > 1:
-            off = off * np.minimum(RELAX_SPEEDUP, base / np.minimum(h, base))
+        if tip is not None and RELAX_SPEEDUP > 1:
+            off = off * np.minimum(RELAX_SPEEDUP, base / np.minimum(tip, base))
         off -= off.mean()
         tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
         return -(off / self.relax_time)[:, None] * tangent

@@ -189,11 +189,17 @@ def surface_targets(polygons, L: float, H: float, n_across: float, base,
         if n_across > 0:
             h = np.minimum(h, gap / n_across)
         if max_turn > 0:
-            hc = np.minimum(float(base[k]), curvature_spacing(
-                P, np.radians(max_turn), CURVATURE_FLOOR * float(base[k])))
-            h = np.minimum(h, graded(P, hc, TARGET_GRADING) if TARGET_GRADING > 0 else hc)
+            h = np.minimum(h, curvature_targets(P, float(base[k]), max_turn))
         out.append(h)
     return out
+
+
+def curvature_targets(P: np.ndarray, base: float, max_turn: float) -> np.ndarray:
+    """The curvature part of :func:`surface_targets` at the nodes of ``P (n, 2)``: the
+    curvature spacing (``max_turn`` degrees per node) at most ``base``, at least
+    :data:`CURVATURE_FLOOR` times it, graded along the surface (module docstring)."""
+    hc = np.minimum(base, curvature_spacing(P, np.radians(max_turn), CURVATURE_FLOOR * base))
+    return graded(P, hc, TARGET_GRADING) if TARGET_GRADING > 0 else hc
 
 
 def graded(P: np.ndarray, h: np.ndarray, g: float) -> np.ndarray:

@@ -8,13 +8,18 @@ step by step so that every step can be watched:
 ``watch``
     prints, every ``--sample``, the steps, the median and smallest dt of the interval,
     which part of the local error estimate was largest in its accepted steps (velocity,
-    stress or surface, and at which polar angle of the surface, 0/180 = the tips), the
+    stress or surface, and at which polar angle of the surface, 0/180 = the tips;
+    for the velocity part the polar angle from the nearer tip and the distance from the
+    surface of the node where it peaks, negative inside the particle), the
     rejections by kind, the remeshes with their reasons and where the worst triangle
     sat, the surface node count, the shortest and longest surface edge and the spacing
     at the tips against its target.
 ``compare``
     runs each Ca of ``--ca`` with each variant of ``--variants`` (:data:`VARIANTS`:
-    settings of the geometry's module constants), one run at a time, and stores a row
+    settings of the geometry's module constants: ``before`` the geometry before
+    647115c, ``uniform-relax`` as at 647115c (and the defaults), ``tip-relax`` with
+    ``ale.RELAX_SPEEDUP = 4``, ``follow`` with that and ``ale.FOLLOW_STRETCH``,
+    ``after`` the defaults), one run at a time, and stores a row
     each (steps, rejected, remeshes, remeshes per step once steady, dt, D, its range
     over the last 5 time units, surface nodes, wall time) in docs/data/large_ca.json
     with ``--write``.
@@ -60,13 +65,16 @@ VARIANTS: dict[str, dict] = {
     "before": {GAPS: {"CURVATURE_FLOOR": 0.25, "TARGET_GRADING": 0.0},
                REMESHING: {"MADE_QUALITY_FRACTION": 0.0},
                ALE: {"RELAX_SPEEDUP": 1.0, "FOLLOW_STRETCH": False}},
-    # the defaults of 647115c (the first cure), before the tip relaxation
+    # the defaults of 647115c (the first cure): one relaxation time, as the defaults now
     "uniform-relax": {ALE: {"RELAX_SPEEDUP": 1.0, "FOLLOW_STRETCH": False}},
-    # the faster relaxation at refined targets alone, without the tangential velocity
-    # that keeps the node distribution as the shape moves
-    "tip-relax": {ALE: {"FOLLOW_STRETCH": False}},
-    "graded": {GAPS: {"CURVATURE_FLOOR": 0.25}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0}},
-    "floor": {GAPS: {"TARGET_GRADING": 0.0}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0}},
+    # the nodes relax up to 4x faster where the curvature target is refined
+    "tip-relax": {ALE: {"RELAX_SPEEDUP": 4.0, "FOLLOW_STRETCH": False}},
+    # and the tangential velocity that keeps the node distribution as the shape moves
+    "follow": {ALE: {"RELAX_SPEEDUP": 4.0, "FOLLOW_STRETCH": True}},
+    "graded": {GAPS: {"CURVATURE_FLOOR": 0.25}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0},
+               ALE: {"RELAX_SPEEDUP": 1.0}},
+    "floor": {GAPS: {"TARGET_GRADING": 0.0}, REMESHING: {"MADE_QUALITY_FRACTION": 0.0},
+              ALE: {"RELAX_SPEEDUP": 1.0}},
     "after": {}}
 
 
