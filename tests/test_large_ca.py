@@ -249,11 +249,11 @@ def test_ca15_at_48_nodes_tip_relaxation_keeps_the_mesh():
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured with RELAX_SPEEDUP = 4: the tips still "
-                   "lengthen (D 0.839 at t = 4.5, 0.845 at 5); a remesh at t = 4.73 (the "
-                   "minimum angle, 15 degrees) added 9 surface nodes (120 -> 129) and the "
-                   "velocity error at the tip, inside the solid, took the step to 1e-2: "
-                   "51 steps over t = 4.5-5")
 def test_ca15_at_48_nodes_no_remesh_after_the_start_up():
+    """With RELAX_SPEEDUP = 4, stopping at t = 3.5, 4, 4.5 and 5 as here: no remesh over
+    t = 3.5-5 and fewer than 30 steps over t = 4.5-5 (passed).  The same case stored
+    every 0.5 to t = 20 (docs/data/large_ca.json) remeshed once at t = 4.73 and took 51
+    steps over t = 4.5-5: which steps come near a quality bound depends on where the
+    steps land."""
     r = ca15_48(4.0)
     assert r[5.0]["remeshes"] == 0 and r[5.0]["steps"] - r[4.5]["steps"] < 30
