@@ -68,3 +68,28 @@ def test_the_steady_stop_waits_for_the_start_up_to_end(tmp_path):
     assert summary["remeshes"] >= 1
     assert summary["final_time"] == 1.0
     assert "steady state at t = 1:" in summary["message"]
+
+
+
+def test_the_start_up_tolerance_tightens_the_steps_before_its_time_only(tmp_path, monkeypatch):
+    from almansi.simulation import engine
+    (tmp_path / "case.toml").write_text(tiny_case(1.0))
+    case = load_case(tmp_path / "case.toml")
+    plain = Simulation(case)
+    assert plain.tolerance_at(0.0) == plain.tolerance_at(5.0) == case.time.tol == 1e-3
+    plain.advance_to(0.5)
+    n_plain = plain.state.step                   # 66 steps
+    plain.advance_to(1.0)
+    D_plain = plain.row(0.0)["p0_D"]
+    monkeypatch.setattr(engine, "STARTUP_TOL_FACTOR", 0.1)
+    monkeypatch.setattr(engine, "STARTUP_TOL_TIME", 0.5)
+    tight = Simulation(case)
+    assert tight.tolerance_at(0.49) == 1e-4 and tight.tolerance_at(0.5) == 1e-3
+    tight.advance_to(0.25)
+    assert np.isclose(tight.error_control.tol, 1e-4) and np.isclose(tight.newton.tol, 1e-6)
+    tight.advance_to(0.5)
+    # 10x tighter: the steps of a run at time.tol = 1e-4 (163), about 10^(1/3) x as many
+    assert 2.0 * n_plain < tight.state.step < 3.0 * n_plain
+    tight.advance_to(1.0)
+    assert np.isclose(tight.error_control.tol, 1e-3) and np.isclose(tight.newton.tol, 1e-5)
+    assert abs(tight.row(0.0)["p0_D"] - D_plain) < 1e-3        # 0.2157 both

@@ -24,7 +24,7 @@ from collections import deque
 
 import numpy as np
 
-from almansi.config import Case
+from almansi.config import NEWTON_TOL_FRACTION, NEWTON_TOL_MAX, Case
 from almansi.config.motion import nominal_shear_rate
 from almansi.errors import CheckpointError, SolverFailure, StepRejected
 from almansi.fem.norms import kinetic_energy, velocity_errors
@@ -53,6 +53,18 @@ BASE_COLUMNS = ["time", "step", "dt", "newton_iterations", "factorizations",
 #: the last columns: the channel's strain and shear rate (almansi.config.motion)
 MOTION_COLUMNS = ("strain", "shear_rate")
 
+#: The start-up's time tolerance: ``time.tol`` x ``STARTUP_TOL_FACTOR`` (and the Newton
+#: tolerance that follows from it) for the steps that start before ``STARTUP_TOL_TIME``.
+#: The solid's memory of its undeformed circle is made in the start-up and carried round
+#: for ever (docs/notes/2026-12-17-startup-cure.md).  Factor 1: off.
+STARTUP_TOL_FACTOR = 1.0
+STARTUP_TOL_TIME = 0.0
+#: With ``mesh.startup_refine`` > 1, the refined surfaces begin at this time instead of
+#: t = 0 (a remesh onto them), so that the impulsive start itself, before the particle
+#: deforms, is taken on the case's mesh.  0: from the start.  A study option
+#: (tools/studies/memory_error.py): a run resumed before it begins is not refined.
+STARTUP_REFINE_FROM = 0.0
+
 
 class Simulation:
     """One case being integrated in time (on ``problem``, default: the case's initial
@@ -79,6 +91,11 @@ class Simulation:
         #: the start-up runs on refined surfaces (mesh.startup_refine) and is not over
         self.startup_pending = case.mesh.startup_refine > 1.0 and problem is None \
             and bool(case.particles)
+        #: a refined start-up that begins later (STARTUP_REFINE_FROM)
+        self.startup_waiting = self.startup_pending and 0.0 < STARTUP_REFINE_FROM \
+            < case.mesh.startup_time
+        if self.startup_waiting:
+            self.startup_pending = False
         self.diameters = np.array([p.diameter for p in case.particles])
         if problem is None:
             problem = build_problem(case, case_mesh(self._startup_case())
@@ -106,7 +123,7 @@ class Simulation:
             dtype=np.int64)
         self.remesh_log: list[tuple[float, str]] = []
         self.checks = default_checks()
-        self.callbacks: dict[str, Callback] = {"remesh": Callback(remeshing.remesh_if_needed,
+        self.callbacks: dict[str, Callback] = {"remesh": Callback(_remesh_if_needed,
                                                                  EveryStep())}
         self.adopt(self.problem, self.stepper, self.state, deque([self.state], maxlen=3))
 
@@ -137,6 +154,19 @@ class Simulation:
         U[mesh.n_vel + mesh.vel_dof] = 0.0
         self.problem.impose(U, 0.0)
         return State(t=state.t, step=state.step, U=U, X=state.X)
+
+    def tolerance_at(self, t: float) -> float:
+        """The local error tolerance of a step that starts at ``t`` (the start-up's
+        schedule: :data:`STARTUP_TOL_FACTOR`, :data:`STARTUP_TOL_TIME`)."""
+        tol = self.case.time.tol
+        return tol * STARTUP_TOL_FACTOR if t < STARTUP_TOL_TIME - 1e-12 else tol
+
+    def _schedule_tolerances(self) -> None:
+        """Set the error control's and Newton's tolerances for the step from now."""
+        tol = self.tolerance_at(self.state.t)
+        self.error_control.tol = tol
+        if self.case.solver.newton_tol is None:
+            self.newton.tol = min(NEWTON_TOL_MAX, NEWTON_TOL_FRACTION * tol)
 
     def make_stepper(self, problem: FlowProblem | None = None) -> Stepper:
         """The ALE stepper of the case on ``problem`` (default: the current one)."""
@@ -206,6 +236,7 @@ class Simulation:
         """One step towards ``t_target``: accepted (True), or rejected with a smaller
         ``dt`` (False)."""
         tc = self.case.time
+        self._schedule_tolerances()
         left = t_target - self.state.t
         n_left = math.ceil(left / self.dt - 1e-9)
         dt = left / n_left
@@ -376,3 +407,14 @@ class Simulation:
                                     id(sim.problem.pattern))
         sim.newton.total_factorizations = parts.total_factorizations
         return sim
+
+
+def _remesh_if_needed(sim: Simulation) -> None:
+    """The remeshing callback, which first begins a delayed refined start-up
+    (:data:`STARTUP_REFINE_FROM`)."""
+    if sim.startup_waiting and sim.state.t >= STARTUP_REFINE_FROM - 1e-12:
+        sim.startup_waiting, sim.startup_pending = False, True
+        remeshing.remesh_now(sim, f"start-up refinement begins ({sim.case.mesh.surface_nodes}"
+                                  f" -> {sim.surface_nodes} surface nodes)", resample_all=True)
+        return
+    remeshing.remesh_if_needed(sim)
