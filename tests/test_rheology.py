@@ -239,7 +239,7 @@ def test_the_validation_script_runs_in_its_quick_form():
     proc = subprocess.run([sys.executable, "-m", "tools.validate.rheology", "--quick"],
                           capture_output=True, text=True, cwd=root, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert "| H / d | [eta] |" in proc.stdout and "| Ca | D | [eta] |" in proc.stdout
+    assert "| H / d | [eta] |" in proc.stdout and "| Ca | H / d | D | [eta] |" in proc.stdout
     line = [s for s in proc.stdout.splitlines() if s.startswith("| 8 |")][0]
     # the quick form (24 nodes, t = 1) is within 0.5% of the recorded 64-node study
     rec = json.loads((root / "docs" / "data" / "rheology_confinement.json").read_text())
