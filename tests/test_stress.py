@@ -5,7 +5,7 @@
 One particle (d = 1) at the centre of H = 4, L = 8, Re = 0.125, Ca = 0.2, 32 surface
 nodes, far size 0.5, grading 0.3 (about 1000 triangles), unless a test says otherwise:
 
-* a large Ca ends steady or with a clean SolverFailure, never with a NaN in its outputs;
+* a large Ca (1.0) runs through its start-up with finite outputs and the area kept;
 * a first step 10x the default, with adaptive steps, reaches the D of the default start;
 * moving the interior vertices of the initial mesh by up to 10% of their shortest edge
   changes D and phi by less than 0.5%;
@@ -64,31 +64,24 @@ def all_finite(series: dict) -> bool:
 
 # ---------------------------------------------------------------------- (a) large Ca
 @pytest.mark.slow
-def test_a_large_ca_ends_steady_or_with_a_clean_failure(tmp_path):
-    """Ca = 1 (5x the validated Ca = 0.2): beyond what this mesh can follow, the run must
-    stop with a SolverFailure and keep a finite last good state, or be steady."""
+def test_a_large_ca_runs_through_its_start_up(tmp_path):
+    """Ca = 1 (5x the validated Ca = 0.2) on this coarse mesh: with the solid stress
+    admissible by construction (the constrained trace) and the graded tip spacing it
+    runs through its start-up (D overshoots to about 0.75 near t = 4 and swings back; it
+    is not steady by t = 4), with finite outputs and the area kept.  Before them it
+    stopped with a SolverFailure near t = 2.6."""
     case = case_from_dict(case_table(4.0, flow={"Ca": 1.0}))
     out = tmp_path / "run"
-    try:
-        run(case, RunDirectory.create(out), quiet=True)
-        failure = None
-    except SolverFailure as exc:
-        failure = str(exc)
+    run(case, RunDirectory.create(out), quiet=True)    # a SolverFailure fails the test
     summary = json.loads((out / "summary.json").read_text())
     ts = read_timeseries(out)
+    assert summary["status"] == "completed"
+    assert summary["final_time"] == pytest.approx(case.time.t_end)
     assert len(ts["time"]) >= 2 and all_finite(ts)
     assert all(np.isfinite(v) for v in summary["particles"][0].values())
-    if failure is None:
-        D = ts["p0_D"][ts["time"] >= 3.0]
-        assert np.ptp(D) < 1e-3 * np.mean(D), "completed but not steady"
-    else:
-        assert summary["status"] == "failed" and summary["message"] == failure
-        assert "step size below time.dt_min" in failure or "mesh.min_gap" in failure
-        assert summary["final_time"] < case.time.t_end
-        last = np.load(out / "last_good_state.npz")
-        assert float(last["t"]) == pytest.approx(summary["final_time"])
-        assert np.all(np.isfinite(last["U"])) and np.all(np.isfinite(last["X"]))
-        assert ts["time"][-1] <= summary["final_time"] + 1e-12
+    assert np.abs(ts["p0_area_error"]).max() < 1e-3       # measured 1.8e-4
+    D = ts["p0_D"]
+    assert np.all(np.diff(D[ts["time"] <= 3.5]) > 0)       # still elongating to t = 3.5
 
 
 def test_perturb_interior_moves_only_interior_vertices_by_at_most_the_fraction():
