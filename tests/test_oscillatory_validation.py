@@ -53,12 +53,17 @@ def test_the_recorded_moduli_follow_the_linear_theory():
         assert r["intrinsic_storage"] == pytest.approx(float(g), rel=0.07)
         assert r["intrinsic_dynamic_viscosity"] == pytest.approx(float(e), abs=0.12)
     a = tool.analysis(rec)
-    assert 1.85 < a["storage_slope_2"] < 2.0
+    # the low-frequency slope of G' is the theory's at the same two omegas (1.954
+    # against 1.958 measured), not yet its limit 2
+    assert a["storage_slope_2"] == pytest.approx(a["theory_slope_2"], abs=0.01)
     assert rows[0]["intrinsic_dynamic_viscosity"] < rec["steady_linear"]["intrinsic_viscosity"]
     assert a["limit"] == pytest.approx(rec["steady_linear"]["intrinsic_viscosity"], rel=1e-3)
     gaps = [abs(d) for d in a["against_linear"]]
     assert gaps == sorted(gaps) and gaps[0] < 5e-4
-    assert 1.9 < a["gap_slope"] < 2.1
+    # the gap to the steady zero-shear value of the same mesh closes as omega^2, the
+    # leading term of its low-frequency expansion (1.990 measured; the unbounded theory
+    # gives 1.958 between the same omegas, its next term larger than with the walls)
+    assert a["gap_slope"] == pytest.approx(2.0, abs=0.02)
     assert rows[-1]["intrinsic_dynamic_viscosity"] < -1.8
     lo, hi = rec["linearity"]
     assert hi["intrinsic_storage"] == pytest.approx(lo["intrinsic_storage"], rel=2e-3)
