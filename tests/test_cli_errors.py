@@ -450,13 +450,15 @@ def test_plot_redraws_the_snapshot_from_the_checkpoint(tmp_path, capsys):
     d = tmp_path / "run"
     assert main([str(case), "--out", str(d), "--quiet"]) == 0
     drawn = imread(d / "plots" / "snapshot.png")
+    made = sorted(f.name for f in (d / "plots").iterdir())
     for f in (d / "plots").iterdir():
         f.unlink()
     capsys.readouterr()
     assert main(["plot", str(d)]) == 0
     out = capsys.readouterr()
     assert out.out.split() == [str(d / "plots" / n) for n in ("deformation.png", "shapes.png",
-                                                             "snapshot.png")]
+                                                             "rheology.png", "snapshot.png")]
+    assert sorted(f.name for f in (d / "plots").iterdir()) == made   # all the run drew
     assert out.err == ""
     # the same state drawn the same way: the run's own figure, pixel for pixel
     assert np.array_equal(imread(d / "plots" / "snapshot.png"), drawn)

@@ -235,6 +235,17 @@ def test_oscillatory_stokes_channel(tmp_path):
     assert osc["G_storage"] == pytest.approx(0.0, abs=1e-8)
     assert osc["G_loss"] == pytest.approx(10.0, rel=1e-8)
     assert (tmp_path / "run" / "plots" / "lissajous.png").stat().st_size > 10_000
+    # `almansi plot RUNDIR` redraws every figure of the run from its files, the
+    # oscillatory run's Lissajous plot and rheology figure included
+    from almansi.cli import main
+    plots = tmp_path / "run" / "plots"
+    made = sorted(p.name for p in plots.iterdir())
+    for p in plots.iterdir():
+        p.unlink()
+    assert main(["plot", str(tmp_path / "run")]) == 0
+    assert "lissajous.png" in made and "rheology.png" in made
+    assert sorted(p.name for p in plots.iterdir()) == made
+    assert (plots / "lissajous.png").stat().st_size > 10_000
 
 
 def test_oscillatory_channel_with_inertia(tmp_path):

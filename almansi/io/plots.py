@@ -12,7 +12,13 @@ writes into ``<rundir>/plots/``:
     centre x(t) and y(t) of every particle, only for two or more particles;
 ``couette.png``
     for runs without particles: the L2 error against the start-up Couette solution
-    (log scale) and the kinetic energy against time.
+    (log scale) and the kinetic energy against time;
+``lissajous.png``
+    for oscillatory runs: the shear stress against strain and strain rate
+    (:func:`almansi.io.oscillatory.plot_lissajous`);
+``rheology.png``
+    when the time series has the rheology columns: eta_eff and N1 with their running
+    averages and error band (:func:`plot_rheology`).
 
 :func:`plot_snapshot` draws the velocity magnitude of one state with pressure contours
 and particle outlines; :func:`plot_sweep` draws D and phi (and the effective viscosity
@@ -155,21 +161,28 @@ def _couette(ts: dict, out: pathlib.Path) -> pathlib.Path:
     return _save(fig, out)
 
 
-def plot_run(rundir_path) -> list[pathlib.Path]:
+def plot_run(rundir_path, case=None) -> list[pathlib.Path]:
     """Write the PNG figures of a run directory into ``<rundir>/plots/``.
 
     Parameters
     ----------
     rundir_path : str or os.PathLike
         The run directory (with ``timeseries.csv`` and, for particles, ``shapes/``).
+    case : almansi.config.Case, optional
+        The run's case, for the figures that need its settings (the Lissajous plot of
+        an oscillatory run, the start of the rheology averages); default: read from the
+        run's ``case.resolved.toml`` when there is one.
 
     Returns
     -------
     list of pathlib.Path
-        The files written, in the order deformation, shapes, trajectories, couette
-        (those that apply).
+        The files written, in the order deformation, shapes, trajectories, couette,
+        lissajous, rheology (those that apply: lissajous for an oscillatory run,
+        rheology when the time series has the rheology columns).
     """
     rd = pathlib.Path(rundir_path)
+    if case is None:
+        case = run_case(rd)
     ts = read_timeseries(rd)
     n_p = particle_count(ts)
     out = rd / PLOTS
@@ -184,7 +197,29 @@ def plot_run(rundir_path) -> list[pathlib.Path]:
             written.append(_trajectories(ts, n_p, out / "trajectories.png"))
     else:
         written.append(_couette(ts, out / "couette.png"))
-    return written
+    if case is not None and case.channel.wall_motion == "oscillatory":
+        from almansi.io.oscillatory import plot_lissajous
+        written.append(plot_lissajous(rd, case.channel))
+    written.append(plot_rheology(rd, case.output.rheology_from if case is not None else None))
+    return [f for f in written if f is not None]
+
+
+def run_case(rundir_path):
+    """The case of a run directory (its ``case.resolved.toml``), or None when it has
+    none or it cannot be read (a run directory of an older version)."""
+    import warnings
+
+    from almansi.config import CaseError, load_case
+    from almansi.io.rundir import RESOLVED_CASE
+    path = pathlib.Path(rundir_path) / RESOLVED_CASE
+    if not path.is_file():
+        return None
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # its warnings were given when it ran
+            return load_case(path)
+    except CaseError:
+        return None
 
 
 def plot_snapshot(path, stepper, state) -> pathlib.Path:

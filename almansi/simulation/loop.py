@@ -44,7 +44,7 @@ from almansi._version import __version__
 from almansi.config import Case, case_notes, load_case
 from almansi.errors import CaseError, CheckpointError, SolverFailure
 from almansi.io import outputs as out
-from almansi.io.oscillatory import oscillatory_summary, plot_lissajous
+from almansi.io.oscillatory import oscillatory_summary
 from almansi.io.rheology import rheology_averages
 from almansi.io.rundir import CHECKPOINT, RESOLVED_CASE, RUN_LOG, RunDirectory, read_timeseries
 from almansi.simulation import checkpoint as ck
@@ -469,12 +469,9 @@ class _Run:
         if status == "interrupted":
             raise KeyboardInterrupt
         if case.output.plots:
-            from almansi.io.plots import plot_rheology, plot_run, plot_snapshot
-            plot_run(rundir.path)
+            from almansi.io.plots import plot_run, plot_snapshot
+            plot_run(rundir.path, case)
             plot_snapshot(rundir.path / "plots" / "snapshot.png", sim.stepper, sim.state)
-            if case.channel.wall_motion == "oscillatory":
-                plot_lissajous(rundir.path, case.channel)
-            plot_rheology(rundir.path, case.output.rheology_from)
         if status == "failed":
             raise SolverFailure(message)
         return summary
