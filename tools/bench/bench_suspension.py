@@ -180,6 +180,7 @@ def main(argv=None):
     scenes = (SERIES if "series" in a.scenes else []) + (TARGETS if "targets" in a.scenes else [])
     if a.counts:
         scenes = [s for s in scenes if s[0] != "series" or s[1] in a.counts]
+    in_subprocess(2, 0.1, 4.0, 0.02)        # fills the JIT cache: no scene pays compiling
     rows = []
     for label, count, phi, H in scenes:
         r = in_subprocess(count, phi, H, a.t_end) | {"scene": label}
