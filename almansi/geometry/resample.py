@@ -14,7 +14,6 @@ creates nor destroys particle area.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from almansi.geometry.shape import polygon_area_centroid
 
@@ -54,6 +53,8 @@ def resample_polygon(P: np.ndarray, target: np.ndarray, n_min: int = 16) -> np.n
     """Nodes ``(N, 2)`` on the spline through ``P (n, 2)`` (counter-clockwise) with
     spacing following ``target (n,)`` (module docstring); the first node stays at
     ``P[0]``, the area is that of ``P``."""
+    from scipy.interpolate import CubicSpline  # here: scipy.interpolate costs 0.1 s to import
+
     P = np.asarray(P, dtype=np.float64)
     n = P.shape[0]
     closed = np.vstack([P, P[:1]])
