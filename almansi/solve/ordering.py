@@ -21,6 +21,7 @@ Every ordering is returned as ``perm`` with ``perm[k]`` = the vertex eliminated 
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
@@ -31,6 +32,7 @@ __all__ = [
     "symmetric_structure",
     "nested_dissection",
     "geometric_nested_dissection",
+    "metis_ordering",
     "fill_reducing_ordering",
     "SYMMETRIC_ORDERINGS",
     "LEAF_SIZE",
@@ -390,19 +392,99 @@ def _have_pymetis() -> bool:
     return True
 
 
-def _metis_ordering(S: sp.csr_matrix) -> np.ndarray:
+def _metis_perm(pymetis, ip, ix, weights=None) -> np.ndarray:
+    """METIS_NodeND of the graph ``(ip, ix)``, optionally with integer vertex weights."""
+    xadj = np.ascontiguousarray(ip, dtype=np.int64)
+    adjncy = np.ascontiguousarray(ix, dtype=np.int64)
+    kw = {} if weights is None else {"vweights": np.ascontiguousarray(weights, np.int64)}
+    if hasattr(pymetis, "CSRAdjacency"):
+        perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(xadj, adjncy), **kw)
+    else:
+        perm, _ = pymetis.nested_dissection(xadj=xadj, adjncy=adjncy, **kw)
+    return np.asarray(perm, dtype=np.int64)
+
+
+@numba.njit(cache=True)
+def _etree(ip, ix, n):  # pragma: no cover - compiled
+    """Parent of every vertex in the elimination tree of the symmetric structure
+    ``(ip, ix)`` taken in its own order (-1 at a root); Liu's algorithm with path
+    compression."""
+    parent = np.full(n, -1, np.int64)
+    ancestor = np.full(n, -1, np.int64)
+    for j in range(n):
+        for k in range(ip[j], ip[j + 1]):
+            i = ix[k]
+            while i != -1 and i < j:
+                nxt = ancestor[i]
+                ancestor[i] = j
+                if nxt == -1:
+                    parent[i] = j
+                i = nxt
+    return parent
+
+
+def _chains(S: sp.csr_matrix, order: np.ndarray) -> list[np.ndarray]:
+    """``order`` cut into the chains of the elimination tree of ``S`` ordered by it: runs
+    of vertices each of which is the only child of the next.  A separator of a nested
+    dissection is such a chain, and so is every supernode."""
+    P = S[order][:, order].tocsr()
+    P.sort_indices()
+    m = len(order)
+    parent = _etree(P.indptr.astype(np.int64), P.indices.astype(np.int64), m)
+    children = np.bincount(parent[parent >= 0], minlength=m)
+    k = np.arange(m - 1)
+    joined = (parent[:-1] == k + 1) & (children[1:] == 1)
+    return np.split(order, np.flatnonzero(~joined) + 1)
+
+
+def _join_coincident(groups, xy) -> np.ndarray:
+    """The ``groups`` labels joined across unknowns at the same position ``xy``: the
+    connected components of the groups and the points they share."""
+    _, g = np.unique(np.asarray(groups), return_inverse=True)
+    _, p = np.unique(np.asarray(xy, float), axis=0, return_inverse=True)
+    g, p = np.asarray(g).ravel(), np.asarray(p).ravel()
+    ng = int(g.max()) + 1
+    B = sp.csr_matrix((np.ones(len(g)), (g, ng + p)), shape=(ng + p.max() + 1,) * 2)
+    _, comp = csgraph.connected_components(B, directed=False)
+    return comp[g]
+
+
+def metis_ordering(S, groups=None, priority=None, xy=None) -> np.ndarray:
+    """METIS nested dissection (through ``pymetis``) of the symmetric structure ``S``.
+
+    Without ``groups`` the graph goes to METIS as it is (METIS merges indistinguishable
+    vertices itself), and ``priority`` and ``xy`` are not used.  With ``groups`` ``(n,)``
+    (labels of unknowns to eliminate together, as in
+    :func:`geometric_nested_dissection`), joined across unknowns at the same position
+    when ``xy`` ``(n, 2)`` is given (a pressure then goes with the velocity and stress of
+    its vertex), METIS orders the quotient graph, one vertex per group weighted by its
+    size, so that no separator splits a group.  The groups are then expanded in that
+    order, the unknowns of each chain of the quotient's elimination tree (a separator, a
+    supernode) by increasing ``priority`` ``(n,)``, ties in METIS's order.  This is how
+    the geometric ordering treats its blocks: at Re = 0 a solid's stresses come before
+    the velocities whose diagonal they fill in, the velocities before the pressures.
+
+    Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
+    """
     try:
         import pymetis
     except ImportError as exc:
         raise LinearSolverError("ordering 'metis' needs pymetis: "
-                                "pip install 'almansi[metis]'") from exc
-    xadj = np.ascontiguousarray(S.indptr, dtype=np.int64)
-    adjncy = np.ascontiguousarray(S.indices, dtype=np.int64)
-    if hasattr(pymetis, "CSRAdjacency"):
-        perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(xadj, adjncy))
-    else:
-        perm, _ = pymetis.nested_dissection(xadj=xadj, adjncy=adjncy)
-    return np.asarray(perm, dtype=np.int64)
+                                "pip install pymetis") from exc
+    S = sp.csr_matrix(S)
+    n = S.shape[0]
+    if n == 0:
+        return np.zeros(0, np.int64)
+    if groups is None:
+        return _metis_perm(pymetis, S.indptr, S.indices)
+    if xy is not None:
+        groups = _join_coincident(groups, xy)
+    Q, group, weight = _quotient(S, groups)
+    qperm = _metis_perm(pymetis, Q.indptr, Q.indices,
+                        weight if weight.max() > 1 else None)
+    if priority is None:
+        return _expand([qperm], group)
+    return _expand(_chains(Q, qperm), group, priority)
 
 
 #: Symmetric fill-reducing orderings :func:`fill_reducing_ordering` computes.
@@ -435,7 +517,8 @@ def fill_reducing_ordering(A, method: str = "auto", xy=None, groups=None, priori
                                 f"(an ({n}, 2) array; see LinearSolver.set_coordinates)")
     S = symmetric_structure(A)
     if method == "metis":
-        return _metis_ordering(S), "metis"
+        return metis_ordering(S, groups=groups, priority=priority,
+                              xy=xy if has_xy else None), "metis"
     if method == "geometric":
         return geometric_nested_dissection(S, xy, leaf_size=nd_opts.get("leaf_size", LEAF_SIZE),
                                            groups=groups, priority=priority), "geometric"

@@ -1,31 +1,38 @@
 """Fill-reducing orderings on almansi's own Newton matrices: fill and factor time.
 
 One particle (Ca = 0.2, H = 8, L = 16, developed shear flow), the Jacobian of a step at
-t = 0.05, for each ordering SuperLU can use: METIS (when pymetis is installed), the
-geometric nested dissection (the default without pymetis) with the problem's ordering
-hints (``FlowProblem.ordering_hints``: stress before velocity before pressure in every
-block, and at Re = 0 a node's velocity and stress kept together) and without them
-(positions only), the graph-only nested dissection (with the hints) and reverse
-Cuthill-McKee.  At Re = 0 the rows marked "+ pseudo-mass" factor the matrix a run
-factors: the Jacobian with the pseudo-mass of :mod:`almansi.solve.regularize` on the
-solid's velocity rows ("exact" rows: the Jacobian itself).  Prints nnz(L + U), the
-ordering time, the factor time (median of 3, double precision), a back-solve time
-(median of 5), the pivots SuperLU took off the diagonal and the precision the default
-solver (single-precision factors, checked) ends up using for that matrix.
+t = 0.05 (``--t``), for each ordering SuperLU can use (``--orderings``, default all):
+"metis" (with the problem's ordering hints, ``FlowProblem.ordering_hints``: at Re = 0
+METIS orders the quotient graph of the hint groups, :func:`almansi.solve.ordering.metis_ordering`;
+at Re > 0 there are no groups and it is plain METIS), "metis, plain" (METIS on the graph
+as it is), "geometric" (the geometric nested dissection with the hints: stress before
+velocity before pressure in every block, and at Re = 0 a node's velocity and stress kept
+together), "geometric, xy only" (positions only), "nd" (graph-only nested dissection,
+with the hints) and "rcm" (reverse Cuthill-McKee).  At Re = 0 the matrix is the one a
+run factors, the Jacobian plus the pseudo-mass of :mod:`almansi.solve.regularize` on the
+solid's velocity rows ("+ pseudo-mass"); ``--exact`` adds the rows of the Jacobian itself.
+Prints nnz(L + U) and the pivots SuperLU took off the diagonal (both exact), the CPU
+seconds (``time.process_time``: the machine may be shared) of the ordering (median of
+3), of a factorization (median of 3) and of a back-solve (median of 5), in the precision
+a run would keep (``--precision``, default single: the solver's checked first solve
+switches to double when the float32 factors are not accurate enough; the last column).
+``--json PATH`` also writes the rows (docs/data/orderings.json).
 
 ``--pseudo-mass S ...`` (Re = 0) instead factors, with the geometric ordering and its
 hints, the Jacobian plus S times the mass diagonal on the solid's velocity rows for
 each S, and prints the fill, the pivots off the diagonal, the error the float32 check
 measures and rho, the spectral radius of (J + E)^{-1} E (power iteration): the
-contraction the inexact Jacobian adds to the modified Newton iteration.  ``--t`` sets
-the time of the Jacobian (default 0.05).
+contraction the inexact Jacobian adds to the modified Newton iteration.
 
-    python -m tools.bench.bench_orderings [--nodes 100 150] [--re 0.125]
+    python -m tools.bench.bench_orderings [--nodes 100 150] [--re 0 0.125]
+    python -m tools.bench.bench_orderings --nodes 64 100 150 --re 0 0.125 \\
+        --orderings metis "metis, plain" geometric --json docs/data/orderings.json
     python -m tools.bench.bench_orderings --nodes 64 --re 0 --pseudo-mass 0 0.03 0.1 0.3 1 --t 5
 """
 from __future__ import annotations
 
 import argparse
+import json
 import pathlib
 import statistics
 import sys
@@ -102,10 +109,65 @@ def precision_used(A, R, name, hints) -> str:
     return lu.precision
 
 
+#: The rows of the ordering table: name -> (ordering, which hints it is given).
+ROWS = {
+    "metis": ("metis", "all"),                     # on the quotient graph of the groups
+    "metis, plain": ("metis", "none"),             # the graph as it is
+    "geometric": ("geometric", "all"),
+    "geometric, xy only": ("geometric", "xy"),
+    "nd": ("nd", "all"),
+    "rcm": ("rcm", "none"),
+}
+
+
+def _hints(hints, which):
+    if which == "all":
+        return hints
+    if which == "xy":
+        return {"xy": hints["xy"]}
+    return {}
+
+
+def _cpu(fn, repeats):
+    """Median CPU seconds (time.process_time) of ``repeats`` calls of fn, and the last
+    result."""
+    ts = []
+    for _ in range(repeats):
+        t = time.process_time()
+        out = fn()
+        ts.append(time.process_time() - t)
+    return statistics.median(ts), out
+
+
+def ordering_row(name, A, R, hints, precision):
+    """One row of the ordering table (a dict; module docstring)."""
+    method, which = ROWS[name]
+    used = _hints(hints, which)
+    t_order, (perm, _) = _cpu(lambda: ordering.fill_reducing_ordering(A, method, **used), 3)
+    solver = interface.make_solver("superlu", precision=precision, ordering=method)
+    solver.set_coordinates(**{"xy": None, **used})
+    lu = solver.factor(A)                      # computes and caches the ordering
+    lu.solve(R)                                # the checked first solve (its precision)
+    t_factor, lu = _cpu(lambda: solver.factor(A), 3)
+    t_solve, _ = _cpu(lambda: lu.solve(R), 5)
+    off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
+    return dict(ordering=name, fill=int(lu.nnz_factor), off_diagonal_pivots=off,
+                ordering_cpu_s=round(t_order, 3), factor_cpu_s=round(t_factor, 3),
+                back_solve_cpu_ms=round(1e3 * t_solve, 2), precision=lu.precision)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--nodes", type=int, nargs="+", default=(100, 150))
-    ap.add_argument("--re", type=float, default=0.125)
+    ap.add_argument("--re", type=float, nargs="+", default=(0.125,))
+    ap.add_argument("--orderings", nargs="+", choices=tuple(ROWS),
+                    help="rows of the table (default: all; the METIS rows need pymetis)")
+    ap.add_argument("--exact", action="store_true",
+                    help="Re = 0: also the rows of the Jacobian without the pseudo-mass")
+    ap.add_argument("--precision", choices=("single", "double"), default="single",
+                    help="factor precision (single, a run's default, is kept in double "
+                         "when its checked first solve fails)")
+    ap.add_argument("--json", type=pathlib.Path, help="also write the rows to this file")
     ap.add_argument("--pseudo-mass", type=float, nargs="+",
                     help="Re = 0: the pseudo-mass sweep instead of the orderings")
     ap.add_argument("--t", type=float, default=0.05, help="time of the Jacobian")
@@ -117,39 +179,34 @@ def main(argv=None):
         for nodes in a.nodes:
             pseudo_mass_sweep(nodes, a.t, a.pseudo_mass)
         return
-    orderings = ((["metis"] if ordering._have_pymetis() else [])
-                 + ["geometric", "geometric, xy only", "nd", "rcm"])
-    for nodes in a.nodes:
-        A0, R, hints, newton_matrix = jacobian(nodes, a.re, a.t)
-        print(f"{nodes} surface nodes, Re = {a.re:g}: {A0.shape[0]} unknowns, {A0.nnz} nonzeros")
-        rows = [(name, A0) for name in orderings]
-        if newton_matrix is not None:
-            rows = ([(name + ", exact", A0) for name in orderings[:2]]
-                    + [(name + " + pseudo-mass", newton_matrix) for name in orderings[:2]]
-                    + rows[2:])
-        for name, A in rows:
-            base = name.split(",")[0].split(" +")[0]
-            solver = interface.make_solver("superlu", precision="double", ordering=base)
-            used = {"xy": hints["xy"]} if "xy only" in name else hints
-            solver.set_coordinates(**used)
-            lu = solver.factor(A)                  # computes and caches the ordering
-            t_order = solver.ordering_seconds
-            ft = []
-            for _ in range(3):
-                t = time.perf_counter()
-                lu = solver.factor(A)
-                ft.append(time.perf_counter() - t)
-            st = []
-            for _ in range(5):
-                t = time.perf_counter()
-                lu.solve(R)
-                st.append(time.perf_counter() - t)
-            off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
-            prec = precision_used(A, R, base, used)
-            print(f"  {name:32s} fill {lu.nnz_factor / 1e6:6.1f}M  ordering {t_order:5.2f} s  "
-                  f"factor {statistics.median(ft):5.2f} s  back-solve "
-                  f"{1e3 * statistics.median(st):6.1f} ms  off-diagonal pivots {off:4d}  "
-                  f"kept in {prec}", flush=True)
+    names = a.orderings or [k for k in ROWS
+                            if ordering._have_pymetis() or not k.startswith("metis")]
+    results = []
+    for Re in a.re:
+        for nodes in a.nodes:
+            A0, R, hints, newton_matrix = jacobian(nodes, Re, a.t)
+            print(f"{nodes} surface nodes, Re = {Re:g}: {A0.shape[0]} unknowns, "
+                  f"{A0.nnz} nonzeros (CPU seconds: ordering median of 3, factor "
+                  f"median of 3, back-solve median of 5)")
+            mats = [("", A0)] if newton_matrix is None else (
+                [(" + pseudo-mass", newton_matrix)] + ([(", exact", A0)] if a.exact else []))
+            for label, A in mats:
+                for name in names:
+                    row = ordering_row(name, A, R, hints, a.precision)
+                    row.update(nodes=nodes, Re=Re, unknowns=int(A.shape[0]), nnz=int(A.nnz),
+                               matrix="jacobian" + (label if "+" in label else ""))
+                    results.append(row)
+                    print(f"  {name + label:32s} fill {row['fill'] / 1e6:6.2f}M  ordering "
+                          f"{row['ordering_cpu_s']:5.2f} s  factor {row['factor_cpu_s']:5.2f} s"
+                          f"  back-solve {row['back_solve_cpu_ms']:6.1f} ms  off-diagonal "
+                          f"pivots {row['off_diagonal_pivots']:4d}  {row['precision']}",
+                          flush=True)
+    if a.json:
+        a.json.write_text(json.dumps(dict(
+            command="python -m tools.bench.bench_orderings " + " ".join(
+                sys.argv[1:] if argv is None else argv),
+            t=a.t, precision=a.precision, machine=harness.machine(), rows=results),
+            indent=1) + "\n")
 
 
 if __name__ == "__main__":
