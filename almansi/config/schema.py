@@ -1,9 +1,10 @@
 """The case: frozen dataclasses holding every key of a case file, its default and its rule.
 
 A case file has the sections ``[flow]``, ``[channel]``, ``[[particles]]`` (or
-``[suspension]``), ``[mesh]``, ``[time]``, ``[output]``, ``[solver]``, ``[machine]`` and
-``[experimental]``.  Every key is optional except a particle's ``center``; the defaults
-are the dataclass field defaults below and nowhere else.  Each field's metadata holds its
+``[suspension]``), ``[mesh]``, ``[time]``, ``[output]``, ``[solver]``, ``[machine]``,
+``[experimental]`` and ``[start]`` (a run that starts from another run's state).  Every
+key is optional except a particle's ``center``; the defaults are the dataclass field
+defaults below and nowhere else.  Each field's metadata holds its
 rule (bounds, the kind of named choice of :mod:`almansi.config.registry`) and a one-line
 ``help``, from which ``docs/case-reference.md`` is generated
 (:mod:`almansi.config.reference`).
@@ -302,6 +303,19 @@ class ExperimentalConfig:
         "consistent to first order only; not with mesh.curved_surfaces."))
 
 
+@dataclass(frozen=True)
+class StartConfig:
+    """``[start]``: what the run starts from (default: rest, at t = 0)."""
+
+    from_run: str | None = field(default=None, metadata=_rule(
+        "Run directory (relative to the case file's folder) whose checkpoint.npz is the "
+        "initial state: its mesh, vertices, velocity, pressure and solid stress, the stress "
+        "rescaled by its Ca / this case's Ca so that B is kept; time starts again at 0.  "
+        "Use it to reach a steady state near one already computed (another Ca, Re or wall "
+        "speed; sweeps: continuation = true); the same channel, particles, law and mesh "
+        "resolution are required (almansi/simulation/transfer.py).", nonempty=True))
+
+
 #: Why each experimental option is one, for the warning it gives when it is changed.
 EXPERIMENTAL_WHY = {
     "surface_normals": "the centered normals are known to blow up at Ca = 0.5",
@@ -336,6 +350,7 @@ class Case:
     solver: SolverConfig = field(default_factory=SolverConfig)
     machine: MachineConfig = field(default_factory=MachineConfig)
     experimental: ExperimentalConfig = field(default_factory=ExperimentalConfig)
+    start: StartConfig = field(default_factory=StartConfig)
     #: how ``particles`` were placed, if by a ``[suspension]`` (not compared)
     suspension: SuspensionConfig | None = field(default=None, compare=False)
     source: str = field(default="<dict>", compare=False)
@@ -387,9 +402,9 @@ class Case:
 SECTIONS = {"flow": FlowConfig, "channel": ChannelConfig, "mesh": MeshConfig,
             "time": TimeConfig, "output": OutputConfig, "solver": SolverConfig,
             "machine": MachineConfig, "experimental": ExperimentalConfig,
-            "suspension": SuspensionConfig}
+            "suspension": SuspensionConfig, "start": StartConfig}
 SECTION_ORDER = ("flow", "channel", "particles", "suspension", "mesh", "time", "output",
-                 "solver", "machine", "experimental")
+                 "solver", "machine", "experimental", "start")
 
 
 def check_case(case: Case) -> None:

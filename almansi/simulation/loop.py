@@ -2,7 +2,8 @@
 checkpoints, a steady stop and interrupts, all as callbacks on the simulation.
 
 A run starts from rest (walls started impulsively at t = 0, stopped impulsively at
-``channel.stop_time`` if given) and integrates to ``time.t_end``, landing exactly on every
+``channel.stop_time`` if given), or with ``start.from_run`` at t = 0 from another run's
+state (:mod:`almansi.simulation.transfer`), and integrates to ``time.t_end``, landing exactly on every
 output time and on the wall stop.  The run registers these callbacks on its
 :class:`~almansi.simulation.engine.Simulation` (after the simulation's own ``remesh``),
 each with its schedule (:mod:`almansi.simulation.callbacks`):
@@ -53,6 +54,7 @@ from almansi.simulation.callbacks import (Callback, EveryAttempt, Moment, Output
 from almansi.simulation.engine import Simulation, log
 from almansi.simulation.progress import Notice, Progress
 from almansi.simulation.setup import output_events
+from almansi.simulation.transfer import continued_simulation, read_source, source_path
 
 
 @dataclasses.dataclass
@@ -178,11 +180,19 @@ def run(case: Case, rundir, quiet: bool = False, on_step=None, callbacks=None) -
 
     Raises
     ------
+    CaseError
+        If ``start.from_run`` names no usable state for the case (before anything is
+        written; :mod:`almansi.simulation.transfer`).
     SolverFailure
         When the method cannot continue (after writing the summary and the checkpoint).
     KeyboardInterrupt
         After an interrupt (likewise).
     """
+    if case.start.from_run is not None:
+        if source_path(case) == rundir.path.resolve():
+            raise CaseError(f"{case.source}: start.from_run: {rundir.path}: is the run's own "
+                            "directory; start from another run")
+        read_source(case)                       # refused before anything is written
     rundir.write_resolved(case)
     with _RunLog(rundir.path / RUN_LOG, append=False):
         log.info("almansi %s: run of %s (%d particle(s)) to t_end = %g in %s", __version__,
@@ -190,9 +200,16 @@ def run(case: Case, rundir, quiet: bool = False, on_step=None, callbacks=None) -
         for note in case_notes(case):          # --set overrides, experimental options
             log.info("case: %s", note)
         n_nodes = case.mesh.surface_nodes * max(1.0, case.mesh.startup_refine)
-        with Notice(f"meshing and building the problem ({len(case.particles)} particle(s), "
-                    f"{n_nodes:g} surface nodes each)", quiet=quiet):
-            sim = Simulation(case)
+        if case.start.from_run is not None:
+            with Notice("building the problem on the state of start.from_run", quiet=quiet):
+                sim, start = continued_simulation(case)
+            log.info("start: the state of %s at t = %.6g (step %d), its stress x %s (B kept); "
+                     "time from 0", start.source, start.time, start.step,
+                     ", ".join(f"{f:.6g}" for f in start.factors) or "-")
+        else:
+            with Notice(f"meshing and building the problem ({len(case.particles)} "
+                        f"particle(s), {n_nodes:g} surface nodes each)", quiet=quiet):
+                sim = Simulation(case)
         log.info("mesh: %d triangles, %d unknowns", sim.problem.mesh.n_triangles, sim.problem.n)
         return _Run(case, rundir, sim, RunBook(), quiet, resumed=False,
                     callbacks=_user_callbacks(on_step, callbacks)).loop()

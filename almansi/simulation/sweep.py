@@ -5,6 +5,7 @@ A sweep file (``sweep.toml``)::
     base = "case.toml"          # the base case, relative to the sweep file
     mode = "product"            # product (every combination, default) | zip (i-th with i-th)
     directory = "sweep"         # output root, relative to the sweep file (default "sweep")
+    continuation = false        # true: start points from their neighbour's final state
 
     [parameters]                # dotted keys as for --set, each a list of values
     "flow.Ca" = [0.02, 0.05, 0.1]
@@ -29,6 +30,22 @@ the summary, wall seconds; :mod:`almansi.simulation.sweep_table`) and ``sweep.pn
 phi and, where the points have them, the effective viscosity and N1 against the swept
 parameter) are written into ``directory``.
 
+Continuation (``continuation = true``; off by default, and every point then starts
+from rest): the points must differ in one numeric key (any others have one value); they
+are ordered along it and the median one starts from rest.  From it two chains go out,
+one up and one down the key, and each point starts (``start.from_run``,
+:mod:`almansi.simulation.transfer`: time from 0, the solid's B kept, its stress
+rescaled by Ca_old / Ca_new) from the final state of the nearest completed point towards
+the median: its neighbour, or, if that one failed, the one before it (or from rest when
+none did).  A point waits for the state it starts from, so at most two points run at a
+time.  Every link is checked when the sweep is read (the keys of
+:func:`~almansi.simulation.transfer.check_compatible`: a sweep of the mesh resolution,
+the channel or the particles cannot be continued).  Each point still stops at its own
+steady state (``time.steady_tol``), which is what makes continuation pay: a point that
+starts near its steady state reaches it in fewer steps.  A point completed earlier
+counts, however it started (``force`` to run it again), and a continued point resumes
+from its own checkpoint like any other.
+
 The points run on dask.distributed: a :class:`distributed.LocalCluster` with one
 single-threaded worker process per core, or an existing scheduler.  They are started in
 the order the sweep lists them (``mode = "product"``: the last key varies fastest), so a
@@ -40,11 +57,13 @@ worker dies is run again by the scheduler on a live worker (up to
 retried :data:`RETRIES` times; either way the new attempt resumes from the point's
 checkpoint, so what is lost is the time since the last one
 (``output.checkpoint_interval``).  Without dask the points run one after another in
-this process.
+this process.  With continuation a point is handed to dask once the point it starts
+from has finished.
 """
 from __future__ import annotations
 
 import copy
+import dataclasses
 import importlib
 import itertools
 import math
@@ -53,12 +72,12 @@ import pathlib
 import re
 import sys
 import uuid
-from dataclasses import dataclass
 
 from almansi.config import (CASE_FILE, Case, CaseError, apply_overrides, case_from_dict,
                             describe_value, input_file, load_case, read_toml, toml_value,
                             unknown_message)
 from almansi.config.registry import SWEEP_MODES
+from almansi.config.schema import StartConfig
 from almansi.io.rundir import CHECKPOINT, SUMMARY, RunDirError
 from almansi.simulation.sweep_point import earlier_run, run_point
 from almansi.simulation.sweep_table import (PARTICLE_COLUMNS, RHEOLOGY_KEYS,  # noqa: F401
@@ -68,7 +87,7 @@ from almansi.simulation.sweep_table import (PARTICLE_COLUMNS, RHEOLOGY_KEYS,  # 
 SWEEP_FILE = "sweep.toml"
 SWEEP_PNG = "sweep.png"
 MODES = SWEEP_MODES
-_KEYS = ("base", "mode", "directory", "parameters")
+_KEYS = ("base", "mode", "directory", "parameters", "continuation")
 #: times dask runs a point again after it raised one of :data:`RETRY_ON` (``retries`` of
 #: its future): a shortage of memory is a matter of the moment and of the worker, not
 #: of the point, and the attempt after it resumes from the point's checkpoint
@@ -85,7 +104,7 @@ WORKER_DEATHS = 3
 _MAX_NAME = 120
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class SweepPoint:
     """One point of a sweep: its parameter values, case and run directory."""
 
@@ -101,7 +120,7 @@ class SweepPoint:
         return tuple(f"{k}={toml_value(v)}" for k, v in self.values)
 
 
-@dataclass(frozen=True)
+@dataclasses.dataclass(frozen=True)
 class Sweep:
     """A validated sweep file."""
 
@@ -111,11 +130,18 @@ class Sweep:
     parameters: tuple[tuple[str, tuple], ...]
     directory: pathlib.Path
     points: tuple[SweepPoint, ...]
+    #: with continuation, the point each point starts from (None: from rest), by index;
+    #: empty without continuation
+    sources: tuple[int | None, ...] = ()
 
     @property
     def keys(self) -> tuple[str, ...]:
         """The swept keys, in file order."""
         return tuple(k for k, _ in self.parameters)
+
+    @property
+    def continuation(self) -> bool:
+        return bool(self.sources)
 
 
 # ----------------------------------------------------------------------------- reading
@@ -206,8 +232,58 @@ def load_sweep(path) -> Sweep:
         case = case_from_dict(d, source=src, base_dir=base_file.parent,
                               overrides=overrides)
         points.append(SweepPoint(i, values, name, directory / name, case))
+    continuation = data.get("continuation", False)
+    if not isinstance(continuation, bool):
+        raise CaseError(f"{src}: continuation: expected true or false, got "
+                        f"{describe_value(continuation)}")
+    sources = continuation_sources(points, src) if continuation else ()
     return Sweep(src, base_file, mode, tuple((k, tuple(v)) for k, v in params), directory,
-                 tuple(points))
+                 tuple(points), sources)
+
+
+def continuation_sources(points, src: str = "<sweep>") -> tuple[int | None, ...]:
+    """The point each point of a continued sweep starts from (None: from rest).
+
+    The points are ordered along the one key in which they differ; the median one
+    starts from rest, and two chains go out from it, each point starting from its
+    neighbour towards the median.
+
+    Raises
+    ------
+    CaseError
+        If the points differ in more than one key, or in a key that is not a number, or
+        a link joins two cases whose states do not carry over
+        (:func:`almansi.simulation.transfer.check_compatible`).
+    """
+    n = len(points)
+    keys = [k for k, _ in points[0].values] if points else []
+    varying = [k for j, k in enumerate(keys)
+               if len({toml_value(p.values[j][1]) for p in points}) > 1]
+    if len(varying) > 1:
+        raise CaseError(f"{src}: continuation: the points differ in {', '.join(varying)}; "
+                        "continuation orders the points along one key (give the others "
+                        "one value each, or run one sweep per value of them)")
+    if not varying:
+        return (None,) * n
+    j = keys.index(varying[0])
+    value = [p.values[j][1] for p in points]
+    if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value):
+        raise CaseError(f"{src}: continuation: {varying[0]} is not a number in every point; "
+                        "continuation orders the points along a numeric key")
+    order = sorted(range(n), key=lambda i: value[i])
+    mid = (n - 1) // 2
+    sources: list[int | None] = [None] * n
+    for k in range(mid + 1, n):               # up from the median
+        sources[order[k]] = order[k - 1]
+    for k in range(mid - 1, -1, -1):          # and down
+        sources[order[k]] = order[k + 1]
+    from almansi.simulation.transfer import check_compatible
+    for i, s in enumerate(sources):
+        if s is not None:
+            check_compatible(points[s].case, points[i].case,
+                             f"{src}: continuation: point {points[i].name} from "
+                             f"{points[s].name}")
+    return tuple(sources)
 
 
 def _string(value, src: str, key: str) -> str:
@@ -335,20 +411,27 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int | None = 
         raise RunDirError(f"{sweep.source}: directory: cannot create {str(sweep.directory)!r}: "
                           f"{exc.strerror or exc}") from None
 
+    plan = _Plan(sweep, todo, results)
+
     def done(p, res):
         res = dict(res, skipped=False)
         results[p.index] = res
         extra = f": {res['message']}" if res["message"] else ""
         how = "resumed from its checkpoint, " if res.get("resumed") else ""
+        if res.get("start"):
+            how += f"continued from {pathlib.Path(res['start']).name}, "
         say(f"[{len(results)}/{len(sweep.points)}] {p.name}: {res['status']} "
             f"({how}{res['wall_seconds']:.1f} s){extra}")
+        return plan.finish(p, res)
 
     if todo:
         if serial:
-            for p in todo:
-                done(p, run_point(p.case, p.path))
+            ready = plan.release()
+            while ready:
+                p, case = ready.pop(0)
+                ready += done(p, run_point(case, p.path))
         else:
-            _run_on_dask(client_factory, todo, done, say)
+            _run_on_dask(client_factory, plan, done, say)
     rows = [dict(results[p.index], name=p.name, values=p.values) for p in sweep.points]
     write_csv(sweep, rows)
     try:
@@ -360,6 +443,45 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int | None = 
     except ImportError as exc:  # pragma: no cover - matplotlib is a dependency
         say(f"no sweep.png: {exc}")
     return rows
+
+
+class _Plan:
+    """Which points may start, and from what: every point at once without continuation;
+    with it, a point once the point it starts from (``Sweep.sources``) has finished or
+    was completed earlier, with ``start.from_run`` the state of the nearest completed
+    point along its chain (none: from rest)."""
+
+    def __init__(self, sweep: Sweep, todo, results: dict):
+        self.sweep = sweep
+        self.waiting = [p.index for p in todo]       # in the listed order
+        #: by index: the run directory whose state a point's successor starts from
+        self.state = {i: sweep.points[i].path for i in results}
+
+    def source(self, i: int):
+        return self.sweep.sources[i] if self.sweep.continuation else None
+
+    def release(self) -> list[tuple[SweepPoint, Case]]:
+        """The waiting points that may start now, with their cases."""
+        out, still = [], []
+        for i in self.waiting:
+            s = self.source(i)
+            if s is not None and s not in self.state:
+                still.append(i)
+                continue
+            p = self.sweep.points[i]
+            path = None if s is None else self.state[s]
+            case = p.case if path is None else dataclasses.replace(
+                p.case, start=StartConfig(from_run=str(path)))
+            out.append((p, case))
+        self.waiting = still
+        return out
+
+    def finish(self, p: SweepPoint, res: dict) -> list[tuple[SweepPoint, Case]]:
+        """Record how point ``p`` ended; the points that may start now."""
+        s = self.source(p.index)
+        self.state[p.index] = p.path if res["status"] == "completed" else \
+            (None if s is None else self.state.get(s))
+        return self.release()
 
 
 def _client(scheduler, workers):
@@ -380,27 +502,39 @@ def _client(scheduler, workers):
     return Client(cluster), cluster
 
 
-def _run_on_dask(client_factory, todo, done, say) -> None:
+def _run_on_dask(client_factory, plan: _Plan, done, say) -> None:
     from distributed import as_completed
     client, cluster = client_factory()
     futures = {}
     try:
         n = len(client.scheduler_info().get("workers", {}))
         where = "local cluster" if cluster is not None else f"scheduler {client.scheduler.address}"
-        say(f"{len(todo)} point(s) on the {where} ({n} worker(s))")
+        chained = " (continuation: each waits for the point it starts from)" \
+            if plan.sweep.continuation else ""
+        say(f"{len(plan.waiting)} point(s) on the {where} ({n} worker(s)){chained}")
         token = uuid.uuid4().hex[:8]
-        for i, p in enumerate(todo):      # started in the listed order
-            futures[client.submit(run_point, p.case, str(p.path), retry_on=RETRY_ON,
-                                  pure=False, priority=len(todo) - i, retries=RETRIES,
-                                  key=f"almansi-point-{p.index}-{token}")] = p
-        for fut in as_completed(list(futures)):
+        n_points = len(plan.sweep.points)
+
+        def submit(ready):
+            new = []
+            for p, case in ready:          # started in the listed order
+                fut = client.submit(run_point, case, str(p.path), retry_on=RETRY_ON,
+                                    pure=False, priority=n_points - p.index,
+                                    retries=RETRIES, key=f"almansi-point-{p.index}-{token}")
+                futures[fut] = p
+                new.append(fut)
+            return new
+
+        pending = as_completed(submit(plan.release()))
+        for fut in pending:
             p = futures[fut]
             try:
                 res = fut.result()
             except Exception as exc:  # workers died, the retries ran out, or no unpickling
                 res = dict(status="error", summary=None, wall_seconds=math.nan, resumed=False,
                            message=f"{type(exc).__name__}: {' '.join(str(exc).split())}")
-            done(p, res)
+            for f in submit(done(p, res)):
+                pending.add(f)
     except BaseException:  # interrupted: do not leave the points running on the cluster
         if futures:
             client.cancel(list(futures))

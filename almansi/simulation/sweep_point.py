@@ -1,20 +1,26 @@
-"""One point of a sweep: its run, started from t = 0 or continued from the checkpoint
-an earlier attempt left, and what it reports to the sweep.
+"""One point of a sweep: its run, started from t = 0 (from rest, or with continuation
+from a neighbour's final state, ``start.from_run``) or continued from the checkpoint an
+earlier attempt left, and what it reports to the sweep.
 
 This is what a dask worker runs (:func:`run_point`); :func:`earlier_run` tells a
 completed run of the point's case, an unfinished one (its process was killed, ran out
 of memory or was interrupted: it is resumed) and anything else (the point starts from
-t = 0) apart.
+t = 0) apart.  Where a point started from (``[start]``) does not make it another case
+for either: a completed point counts, and an unfinished one is resumed, however it
+started.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import pathlib
 import time
 
 from almansi.config import Case, CaseError, load_case
 from almansi.errors import SolverFailure
+from almansi.config.schema import StartConfig
 from almansi.io.rundir import CHECKPOINT, RESOLVED_CASE, SUMMARY
+from almansi.simulation.transfer import read_source
 
 
 def run_point(case: Case, out, retry_on: tuple = ()) -> dict:
@@ -24,6 +30,9 @@ def run_point(case: Case, out, retry_on: tuple = ()) -> dict:
     continues from its ``checkpoint.npz`` with :func:`almansi.simulation.resume`
     (bit for bit what an uninterrupted run writes); if that checkpoint cannot be used, or
     there is none, the run starts again from t = 0.
+
+    A case with ``start.from_run`` (continuation) whose source cannot be used any more
+    (its checkpoint is gone) starts from rest instead, and its message says so.
 
     Parameters
     ----------
@@ -38,8 +47,9 @@ def run_point(case: Case, out, retry_on: tuple = ()) -> dict:
     dict
         ``status`` ("completed", "failed": numerical failure, "invalid": the run directory
         or case was refused, "error": anything else), ``summary`` (path of summary.json,
-        or None), ``message``, ``wall_seconds`` (of this attempt) and ``resumed``
-        (whether the run continued from a checkpoint).
+        or None), ``message``, ``wall_seconds`` (of this attempt), ``resumed``
+        (whether the run continued from a checkpoint) and ``start`` (the run directory
+        whose state it started from, ``start.from_run``, or None: from rest).
     """
     from almansi.io.rundir import RunDirectory
     from almansi.simulation.loop import resume, run
@@ -48,6 +58,12 @@ def run_point(case: Case, out, retry_on: tuple = ()) -> dict:
     t0 = time.perf_counter()
     status, message, resumed = "completed", "", False
     try:
+        if case.start.from_run is not None and earlier_run(out, case) != "unfinished":
+            try:
+                read_source(case)
+            except CaseError as exc:   # the neighbour's state is gone: a cold start
+                message = f"not continued ({exc}); started from rest. "
+                case = cold(case)
         if earlier_run(out, case) == "unfinished":
             resumed = True
             try:
@@ -69,7 +85,7 @@ def run_point(case: Case, out, retry_on: tuple = ()) -> dict:
     summary = out / SUMMARY
     return dict(status=status, summary=str(summary) if summary.is_file() else None,
                 message=" ".join(message.split()), resumed=resumed,
-                wall_seconds=time.perf_counter() - t0)
+                start=case.start.from_run, wall_seconds=time.perf_counter() - t0)
 
 
 def earlier_run(path, case: Case) -> str | None:
@@ -85,14 +101,15 @@ def earlier_run(path, case: Case) -> str | None:
     Returns
     -------
     str or None
-        "completed": a run of ``case`` (its ``case.resolved.toml`` equals ``case``) whose
+        "completed": a run of ``case`` (its ``case.resolved.toml`` equals ``case`` but
+        for ``[start]``) whose
         ``summary.json`` says "completed"; "unfinished": a run of ``case`` with a
         ``checkpoint.npz`` and no summary (its process died) or one with another status
         (interrupted, failed); None otherwise (nothing, another case, or no checkpoint).
     """
     path = pathlib.Path(path)
     try:
-        if load_case(path / RESOLVED_CASE) != case:
+        if cold(load_case(path / RESOLVED_CASE)) != cold(case):
             return None
     except (OSError, ValueError, CaseError):
         return None
@@ -103,3 +120,8 @@ def earlier_run(path, case: Case) -> str | None:
     if status == "completed":
         return "completed"
     return "unfinished" if (path / CHECKPOINT).is_file() else None
+
+
+def cold(case: Case) -> Case:
+    """``case`` started from rest (without its ``[start]``)."""
+    return dataclasses.replace(case, start=StartConfig())
