@@ -174,6 +174,19 @@ def test_choose_cut_keeps_a_clear_cut_and_moves_a_blocked_one():
                     for i, x in enumerate((0.45, 1.35, 2.25, 3.15))], 3.6, 0.0, 1.0)
 
 
+def test_choose_cut_in_a_period_shorter_than_twice_a_particle():
+    """A particle longer than half the period (a dilute suspension's one particle in its
+    short box): its x-extent is followed along its edges, so the cut lands in the free
+    interval and not across the particle."""
+    L = 1.96
+    s = np.linspace(0.0, 2 * np.pi, 64, endpoint=False)
+    P = np.stack([0.9 + 0.6 * np.cos(s), 1.0 + 0.3 * np.sin(s)], axis=1)   # x in [0.3, 1.5]
+    x0 = choose_cut([P], L, 0.7, keep_if=0.05)
+    assert cut_clearance([P], x0, L) == pytest.approx(0.38, abs=1e-9)      # (1.5, 2.26): middle
+    for shifted in (P, P + [3 * L, 0.0], np.roll(P, 20, axis=0) - [L, 0.0]):
+        assert choose_cut([shifted], L, 0.7, keep_if=0.05) == pytest.approx(x0)
+
+
 def test_a_particle_across_x0_starts_whole_in_a_shifted_channel():
     case = case_from_dict({"channel": {"H": 4.0, "L": 8.0},
                            "particles": [{"center": [0.1, 2.0]}],

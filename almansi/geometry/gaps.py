@@ -273,14 +273,15 @@ def choose_cut(polygons, L: float, x0: float = 0.0, keep_if: float = 0.0) -> flo
     """
     if not len(polygons) or cut_clearance(polygons, x0, L) >= max(keep_if, 1e-300):
         return x0
-    # covered intervals on the circle [0, L): each polygon's x-extent, unwrapped around
-    # its first node so that an extent across the old cut stays one interval
+    # covered intervals on the circle [0, L): each polygon's x-extent, unwrapped along
+    # its edges (each edge is far shorter than L) so that an extent across the old cut
+    # stays one interval, however long it is against L
     iv = []
     for P in polygons:
         x = np.asarray(P)[:, 0]
-        ref = x[0]
-        rel = np.mod(x - ref + 0.5 * L, L) - 0.5 * L          # in (-L/2, L/2]
-        lo, hi = ref + rel.min(), ref + rel.max()
+        step = np.mod(np.diff(x) + 0.5 * L, L) - 0.5 * L       # (n - 1,) in [-L/2, L/2)
+        xu = x[0] + np.concatenate([[0.0], np.cumsum(step)])
+        lo, hi = xu.min(), xu.max()
         lo_m = np.mod(lo, L)
         iv.append((lo_m, lo_m + (hi - lo)))
     iv.sort()
