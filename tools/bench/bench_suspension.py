@@ -140,7 +140,10 @@ def in_subprocess(count, phi, H, t_end) -> dict:
     for line in r.stdout.splitlines():
         if line.startswith("RESULT "):
             return json.loads(line[7:])
-    raise RuntimeError(f"scene N = {count} failed:\n{r.stderr[-3000:]}")
+    # a scene that cannot be set up or meshed (no place for the periodic cut, say) is a
+    # row of the table too: what stopped it is the result
+    last = (r.stderr.strip().splitlines() or ["no output"])[-1]
+    return dict(count=count, area_fraction=phi, H=H, status="error", message=last)
 
 
 def report(rows: list[dict]) -> None:
@@ -148,6 +151,10 @@ def report(rows: list[dict]) -> None:
           f"{'steps':>5} {'rem':>4} {'wall/T':>7} {'cpu/T':>7} {'after1':>7} "
           f"{'steps%':>6} {'remesh%':>7} {'1st%':>5} {'gap':>6} {'area':>8}")
     for r in rows:
+        if r["status"] == "error":
+            print(f"{r['scene']:7} {r['count']:3d} {r['area_fraction']:5.2f} {r['H']:4.0f}  "
+                  f"not run: {r['message'][:120]}")
+            continue
         tot = max(r["wall_s"], 1e-12)
         gap = "-" if r["min_gap"] is None else f"{r['min_gap']:.3f}"
         print(f"{r['scene']:7} {r['count']:3d} {r['area_fraction']:5.2f} {r['H']:4.0f} "
@@ -159,10 +166,11 @@ def report(rows: list[dict]) -> None:
               f"{100 * r['after_remesh_wall_s'] / tot:5.0f} {gap:>6} "
               f"{r['max_area_error']:8.1e}" + ("" if r["status"] == "completed"
                                                else f"  {r['status']}: {r['message'][:80]}"))
-    series = [r for r in rows if r["scene"] == "series" and r["status"] == "completed"]
+    series = [r for r in rows if r["scene"] == "series" and r["status"] != "error"
+              and r["reached"] >= 1.0]
     if len(series) >= 2:
         n = np.log([r["count"] for r in series])
-        c = np.log([r["cpu_per_shear_time"] for r in series])
+        c = np.log([r["cpu_per_shear_time"] for r in series])   # (a stopped run: to its stop)
         print(f"growth of the CPU seconds per shear time with N (series): "
               f"exponent {np.polyfit(n, c, 1)[0]:.2f}")
 
@@ -185,8 +193,9 @@ def main(argv=None):
     for label, count, phi, H in scenes:
         r = in_subprocess(count, phi, H, a.t_end) | {"scene": label}
         rows.append(r)
-        print(f"  done: {label} N = {count}, phi = {phi}: {r['status']} at t = "
-              f"{r['reached']:.3g}, {r['wall_s']:.0f} s", flush=True)
+        print(f"  done: {label} N = {count}, phi = {phi}: {r['status']}"
+              + (f" at t = {r['reached']:.3g}, {r['wall_s']:.0f} s" if "reached" in r
+                 else f": {r['message'][:120]}"), flush=True)
     report(rows)
     if a.write:
         OUT.write_text(json.dumps(dict(command="python -m tools.bench.bench_suspension "
