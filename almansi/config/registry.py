@@ -23,6 +23,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "initial flow": ("rest", "shear"),
     "wall motion": ("steady", "stop", "oscillatory"),
     "sweep mode": ("product", "zip"),
+    "steady measure": ("range", "mean"),
 }
 
 # Names of the table's rows for the modules that test membership or iterate over them

@@ -1,6 +1,7 @@
 """The case: frozen dataclasses holding every key of a case file, its default and its rule.
 
-A case file has the sections ``[flow]``, ``[channel]``, ``[[particles]]`` (or
+A case file has the sections ``[run]`` (an accuracy request,
+:mod:`almansi.config.accuracy`), ``[flow]``, ``[channel]``, ``[[particles]]`` (or
 ``[suspension]``), ``[mesh]``, ``[time]``, ``[output]``, ``[solver]``, ``[machine]``,
 ``[experimental]`` and ``[start]`` (a run that starts from another run's state).  Every
 key is optional except a particle's ``center``; the defaults are the dataclass field
@@ -34,6 +35,11 @@ CA_MAX = 2.0
 CA_REASON = ("the stress tests validate Ca up to 1: steady states up to Ca = 0.5, and runs "
              "that stop with an inadmissible solid stress at Ca = 0.8 and 1 "
              "(docs/stability.md)")
+#: Tightest and loosest ``run.accuracy``, and why.
+ACCURACY_MIN = 1e-4
+ACCURACY_MAX = 0.1
+ACCURACY_REASON = ("the error model is fitted against converged values that are themselves "
+                   "good to about 1e-4 (almansi/config/accuracy.py)")
 #: Most surface nodes a particle may have (also with the start-up refinement), and why.
 SURFACE_NODES_MAX = 4000
 SURFACE_NODES_REASON = ("4000 nodes already mesh a unit particle into about 126,000 "
@@ -208,6 +214,11 @@ class TimeConfig:
     steady_window: float = field(default=5.0, metadata=_rule(
         "Time units of output the steady stop looks back over (after a refined start-up "
         "has ended).", gt=0.0))
+    steady_measure: str = field(default="range", metadata=_rule(
+        "What steady_tol bounds: range: the range of D and phi over the window; mean: the "
+        "change of their window means over the last half window (a lasting oscillation "
+        "then averages out; the window should span its period, about 6.5 time units).",
+        choice="steady measure"))
 
 
 @dataclass(frozen=True)
@@ -230,6 +241,18 @@ class OutputConfig:
         "Time from which the rheology averages of summary.json are taken; unset: the end "
         "of the start-up by the MSER-5 rule on eta_eff, or half the run if it finds none "
         "(almansi/io/rheology.py).", ge=0.0))
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """``[run]``: what is asked of the run as a whole."""
+
+    accuracy: float | None = field(default=None, metadata=_rule(
+        "Relative accuracy asked of the steady D and phi; almansi then chooses the mesh "
+        "(surface_nodes, far_size, grading), time.tol, the steady stop and, if unset, "
+        "time.t_end from its error model and reports the accuracy it estimates in "
+        "summary.json (almansi/config/accuracy.py); set those keys yourself only to the "
+        "values it chooses.", ge=ACCURACY_MIN, le=ACCURACY_MAX, reason=ACCURACY_REASON))
 
 
 #: The default Newton tolerance: ``NEWTON_TOL_FRACTION`` x ``time.tol``, at most
@@ -338,9 +361,11 @@ class Case:
     """A validated case.
 
     ``source`` and ``base_dir`` locate it; ``overrides`` are the ``--set`` items it was
-    built with (already applied to its values).  None of the three is compared.
+    built with (already applied to its values); ``set_keys`` are those of the keys a
+    ``run.accuracy`` chooses that were set, not chosen.  None of the four is compared.
     """
 
+    run: RunConfig = field(default_factory=RunConfig)
     flow: FlowConfig = field(default_factory=FlowConfig)
     channel: ChannelConfig = field(default_factory=ChannelConfig)
     particles: tuple[ParticleConfig, ...] = ()
@@ -356,6 +381,9 @@ class Case:
     source: str = field(default="<dict>", compare=False)
     base_dir: pathlib.Path = field(default_factory=pathlib.Path.cwd, compare=False)
     overrides: tuple[str, ...] = field(default=(), compare=False)
+    #: the keys a ``run.accuracy`` chooses that the file or its overrides set themselves
+    #: (``almansi.config.accuracy.OWN``; not compared)
+    set_keys: tuple[str, ...] = field(default=(), compare=False)
 
     def particle_ca(self, i: int) -> float:
         """Capillary number of particle ``i`` (its own, else ``flow.Ca``)."""
@@ -399,11 +427,11 @@ class Case:
 
 #: The single-table sections, by name, in file order; ``particles`` is the array of
 #: tables and comes after ``channel``.
-SECTIONS = {"flow": FlowConfig, "channel": ChannelConfig, "mesh": MeshConfig,
+SECTIONS = {"run": RunConfig, "flow": FlowConfig, "channel": ChannelConfig, "mesh": MeshConfig,
             "time": TimeConfig, "output": OutputConfig, "solver": SolverConfig,
             "machine": MachineConfig, "experimental": ExperimentalConfig,
             "suspension": SuspensionConfig, "start": StartConfig}
-SECTION_ORDER = ("flow", "channel", "particles", "suspension", "mesh", "time", "output",
+SECTION_ORDER = ("run", "flow", "channel", "particles", "suspension", "mesh", "time", "output",
                  "solver", "machine", "experimental", "start")
 
 

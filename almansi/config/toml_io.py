@@ -26,6 +26,7 @@ else:  # pragma: no cover
 
 from almansi.config.schema import (CASE_FILE, MOVED_KEYS, SECTION_ORDER, SECTIONS, Case,
                                    ParticleConfig, check_case)
+from almansi.config.accuracy import apply_accuracy, chosen_note, keys_set, unset_chosen
 from almansi.config.suspension import expand_suspension, replace_placement, suspension_notes
 from almansi.config.values import convert_value, describe_value, unknown_message
 from almansi.errors import CaseError
@@ -181,8 +182,10 @@ def case_from_dict(d: dict, source: str = "<dict>", base_dir=None, overrides=())
                                          f"particles[{i}].", source)
                                   for i, p in enumerate(particles))
     sections = expand_suspension(d, sections, source)
+    sections = apply_accuracy(d, sections, source)       # [run] accuracy: chosen settings
     base = pathlib.Path.cwd() if base_dir is None else pathlib.Path(base_dir)
-    case = Case(**sections, source=source, base_dir=base, overrides=tuple(overrides))
+    case = Case(**sections, source=source, base_dir=base, overrides=tuple(overrides),
+                set_keys=keys_set(d))
     check_case(case)
     for change in case.experimental_changes():
         warnings.warn(f"{source}: experimental option {change}", UserWarning, stacklevel=2)
@@ -297,6 +300,7 @@ def override_case(case: Case, overrides) -> Case:
     """
     overrides = tuple(overrides)
     d = replace_placement(tomllib.loads(case_to_toml(case)), case, overrides)
+    unset_chosen(d, case)              # what a run.accuracy chose may be chosen again
     apply_overrides(d, overrides, source=case.source)
     return case_from_dict(d, source=case.source, base_dir=case.base_dir,
                           overrides=case.overrides + overrides)
@@ -333,6 +337,10 @@ def case_to_toml(case: Case) -> str:
         if name == "particles":
             for p in case.particles:
                 blocks.append(_table("[[particles]]", p))
+        elif name == "run":
+            if case.run.accuracy is not None:      # no [run] block without a request
+                blocks.append("".join(f"# {line}\n" for line in chosen_note(case))
+                              + _table("[run]", case.run))
         elif name == "suspension":
             if case.suspension is not None:
                 blocks.append("".join(f"# {line}\n" for line in suspension_notes(case)))

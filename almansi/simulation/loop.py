@@ -54,6 +54,7 @@ from almansi.simulation.callbacks import (Callback, EveryAttempt, Moment, Output
 from almansi.simulation.engine import Simulation, log
 from almansi.simulation.progress import Notice, Progress
 from almansi.simulation.setup import output_events
+from almansi.simulation.steady import STEADY_MESSAGE, run_accuracy, steady_watch
 from almansi.simulation.transfer import continued_simulation, read_source, source_path
 
 
@@ -319,8 +320,7 @@ class _Run:
         self.wall0 = _time.perf_counter() - book.wall_seconds
         self.ck_path = rundir.path / CHECKPOINT
         self.progress = Progress(case.time.t_end, quiet=quiet)
-        self.steady = SteadyWatch(len(case.particles), case.time.steady_tol,
-                                  case.time.steady_window)
+        self.steady = steady_watch(case)              # time.steady_measure: range or mean
         self.last_row: dict | None = None
         self._saved_key = None                      # what the last checkpoint held
         self._extra = callbacks
@@ -360,7 +360,9 @@ class _Run:
             self.steady.reset()
         elif self.last_row is not None and self.steady.update(self.last_row):
             c = self.case.time
-            sim.request_stop(f"steady state at t = {sim.state.t:.6g}: D and phi within "
+            what = ("the window means of D and phi changed by at most"
+                    if c.steady_measure == "mean" else "D and phi within")
+            sim.request_stop(f"{STEADY_MESSAGE}{sim.state.t:.6g}: {what} "
                              f"{c.steady_tol:g} over the last {c.steady_window:g} time units")
 
     def output_checkpoint(self, sim: Simulation) -> None:
@@ -477,6 +479,8 @@ class _Run:
             summary["couette_error_l2"] = final["couette_error_l2"]
         if case.channel.wall_motion == "oscillatory":
             summary["oscillatory"] = oscillatory_summary(rundir.path, case.channel)
+        if case.run.accuracy is not None:        # [run] accuracy: what it reached
+            summary["accuracy"] = run_accuracy(case, read_timeseries(rundir.path), message)
         summary["rheology"] = rheology_averages(read_timeseries(rundir.path),
                                                 case.output.rheology_from)
         rundir.write_summary(summary)
