@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from almansi.solve import ordering
+from almansi.solve import ordering, quotient
 from almansi.solve.interface import make_solver
 
 pymetis = pytest.importorskip("pymetis")
@@ -67,17 +67,17 @@ def test_etree_matches_dense_symbolic_factorization():
     for n in (1, 7, 40):
         R = sp.random(n, n, density=0.08, random_state=rng, format="csr")
         S = ordering.symmetric_structure(R + R.T)
-        got = ordering._etree(S.indptr.astype(np.int64), S.indices.astype(np.int64), n)
+        got = quotient.elimination_tree(S.indptr.astype(np.int64), S.indices.astype(np.int64), n)
         assert np.array_equal(got, _etree_dense(S))
     path = ordering.symmetric_structure(sp.diags([np.ones(9), np.ones(9)], [-1, 1]))
-    chains = ordering._chains(path, np.arange(10))
+    chains = quotient.tree_chains(path, np.arange(10))
     assert [c.tolist() for c in chains] == [list(range(10))]
 
 
 def test_join_coincident_unites_groups_sharing_a_point():
     groups = np.array([0, 0, 1, 2, 3, 3, 4])
     xy = np.array([[0, 0], [1, 0], [1, 0], [2, 0], [3, 0], [4, 0], [4, 0.0]])
-    joined = ordering._join_coincident(groups, xy)
+    joined = quotient.join_coincident(groups, xy)
     # 0 and 1 share (1, 0); 3 and 4 share (4, 0); 2 stays alone
     assert joined[0] == joined[1] == joined[2]
     assert joined[4] == joined[5] == joined[6]
@@ -102,10 +102,10 @@ def test_quotient_metis_is_a_permutation_that_keeps_groups_and_priorities():
     assert np.all(by_point[:, 1] < by_point[:, 2])
     assert np.all(by_point[:, 2] < by_point[:, 0])
     # and the priority holds inside every chain of the quotient's elimination tree
-    Q, group, _ = ordering._quotient(S, point)
+    Q, group, _ = quotient.quotient_graph(S, point)
     qfirst = np.array([pos[group == g].min() for g in range(Q.shape[0])])
     qorder = np.argsort(qfirst)
-    for chain in ordering._chains(Q, qorder):
+    for chain in quotient.tree_chains(Q, qorder):
         members = np.sort(np.concatenate([np.flatnonzero(group == g) for g in chain]))
         seq = priority[perm[np.sort(pos[members])]]
         assert np.all(np.diff(seq) >= 0)

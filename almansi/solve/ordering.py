@@ -21,12 +21,12 @@ Every ordering is returned as ``perm`` with ``perm[k]`` = the vertex eliminated 
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from almansi.errors import LinearSolverError
+from almansi.solve.quotient import expand_order, join_coincident, quotient_graph, tree_chains
 
 __all__ = [
     "symmetric_structure",
@@ -99,38 +99,6 @@ def _compress(S: sp.csr_matrix):
     return Q, group, weight
 
 
-def _quotient(S: sp.csr_matrix, labels):
-    """The quotient graph of ``S`` by the vertex ``labels`` ``(n,)`` (any integers), the
-    group of every vertex and the group sizes (as :func:`_compress` returns them)."""
-    n = S.shape[0]
-    labels = np.asarray(labels)
-    if labels.shape != (n,):
-        raise ValueError(f"groups must have shape ({n},), got {labels.shape}")
-    _, group = np.unique(labels, return_inverse=True)
-    group = np.asarray(group, np.int64).ravel()
-    ng = int(group.max()) + 1 if n else 0
-    G = sp.csr_matrix((np.ones(n), (np.arange(n), group)), shape=(n, ng))
-    Q = (G.T @ S @ G).tocsr()
-    Q.setdiag(0)
-    Q.eliminate_zeros()
-    Q.sort_indices()
-    return Q, group, np.bincount(group, minlength=ng)
-
-
-def _expand(blocks, group, priority=None) -> np.ndarray:
-    """The vertex ordering from the ordered ``blocks`` (leaves and separators, lists of
-    groups): the members of a group in index order, or, with ``priority`` ``(n,)``, the
-    members of each block by increasing priority and then in the blocks' order."""
-    qorder = np.concatenate(blocks)
-    rank = np.empty(len(qorder), np.int64)
-    rank[qorder] = np.arange(len(qorder))
-    if priority is None:
-        return np.argsort(rank[group], kind="stable")
-    block = np.empty(len(qorder), np.int64)
-    block[qorder] = np.repeat(np.arange(len(blocks)), [len(b) for b in blocks])
-    return np.lexsort((rank[group], np.asarray(priority), block[group]))
-
-
 def _graph(indptr, indices, n) -> sp.csr_matrix:
     return sp.csr_matrix((np.ones(len(indices), np.int8), indices, indptr), shape=(n, n))
 
@@ -198,7 +166,7 @@ def nested_dissection(S, *, leaf_size: int = LEAF_SIZE, balance: float = BALANCE
     if n == 0:
         return np.zeros(0, np.int64)
     if groups is not None:
-        Q, group, weight = _quotient(S, groups)
+        Q, group, weight = quotient_graph(S, groups)
     elif compress:
         Q, group, weight = _compress(S)
     else:
@@ -262,7 +230,7 @@ def nested_dissection(S, *, leaf_size: int = LEAF_SIZE, balance: float = BALANCE
 
     split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64),
           np.arange(Q.shape[0]), weight.astype(np.float64))
-    return _expand(out, group, priority)
+    return expand_order(out, group, priority)
 
 
 def _min_vertex_cover(ip, ix, a):
@@ -335,7 +303,7 @@ def geometric_nested_dissection(S, xy, *, leaf_size: int = LEAF_SIZE,
         raise ValueError(f"xy must have shape ({n}, 2), got {xy.shape}")
     if n == 0:
         return np.zeros(0, np.int64)
-    Q, group, weight = _compress(S) if groups is None else _quotient(S, groups)
+    Q, group, weight = _compress(S) if groups is None else quotient_graph(S, groups)
     pts_all = np.zeros((Q.shape[0], 2))
     pts_all[group] = xy                       # any member's point stands for its group
     out: list[np.ndarray] = []
@@ -381,7 +349,7 @@ def geometric_nested_dissection(S, xy, *, leaf_size: int = LEAF_SIZE,
 
     split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64), np.arange(Q.shape[0]),
           weight.astype(np.float64), pts_all)
-    return _expand(out, group, priority)
+    return expand_order(out, group, priority)
 
 
 def _have_pymetis() -> bool:
@@ -402,51 +370,6 @@ def _metis_perm(pymetis, ip, ix, weights=None) -> np.ndarray:
     else:
         perm, _ = pymetis.nested_dissection(xadj=xadj, adjncy=adjncy, **kw)
     return np.asarray(perm, dtype=np.int64)
-
-
-@numba.njit(cache=True)
-def _etree(ip, ix, n):  # pragma: no cover - compiled
-    """Parent of every vertex in the elimination tree of the symmetric structure
-    ``(ip, ix)`` taken in its own order (-1 at a root); Liu's algorithm with path
-    compression."""
-    parent = np.full(n, -1, np.int64)
-    ancestor = np.full(n, -1, np.int64)
-    for j in range(n):
-        for k in range(ip[j], ip[j + 1]):
-            i = ix[k]
-            while i != -1 and i < j:
-                nxt = ancestor[i]
-                ancestor[i] = j
-                if nxt == -1:
-                    parent[i] = j
-                i = nxt
-    return parent
-
-
-def _chains(S: sp.csr_matrix, order: np.ndarray) -> list[np.ndarray]:
-    """``order`` cut into the chains of the elimination tree of ``S`` ordered by it: runs
-    of vertices each of which is the only child of the next.  A separator of a nested
-    dissection is such a chain, and so is every supernode."""
-    P = S[order][:, order].tocsr()
-    P.sort_indices()
-    m = len(order)
-    parent = _etree(P.indptr.astype(np.int64), P.indices.astype(np.int64), m)
-    children = np.bincount(parent[parent >= 0], minlength=m)
-    k = np.arange(m - 1)
-    joined = (parent[:-1] == k + 1) & (children[1:] == 1)
-    return np.split(order, np.flatnonzero(~joined) + 1)
-
-
-def _join_coincident(groups, xy) -> np.ndarray:
-    """The ``groups`` labels joined across unknowns at the same position ``xy``: the
-    connected components of the groups and the points they share."""
-    _, g = np.unique(np.asarray(groups), return_inverse=True)
-    _, p = np.unique(np.asarray(xy, float), axis=0, return_inverse=True)
-    g, p = np.asarray(g).ravel(), np.asarray(p).ravel()
-    ng = int(g.max()) + 1
-    B = sp.csr_matrix((np.ones(len(g)), (g, ng + p)), shape=(ng + p.max() + 1,) * 2)
-    _, comp = csgraph.connected_components(B, directed=False)
-    return comp[g]
 
 
 def metis_ordering(S, groups=None, priority=None, xy=None) -> np.ndarray:
@@ -478,13 +401,13 @@ def metis_ordering(S, groups=None, priority=None, xy=None) -> np.ndarray:
     if groups is None:
         return _metis_perm(pymetis, S.indptr, S.indices)
     if xy is not None:
-        groups = _join_coincident(groups, xy)
-    Q, group, weight = _quotient(S, groups)
+        groups = join_coincident(groups, xy)
+    Q, group, weight = quotient_graph(S, groups)
     qperm = _metis_perm(pymetis, Q.indptr, Q.indices,
                         weight if weight.max() > 1 else None)
     if priority is None:
-        return _expand([qperm], group)
-    return _expand(_chains(Q, qperm), group, priority)
+        return expand_order([qperm], group)
+    return expand_order(tree_chains(Q, qperm), group, priority)
 
 
 #: Symmetric fill-reducing orderings :func:`fill_reducing_ordering` computes.
