@@ -297,56 +297,6 @@ def _grid(m, periodic=False):
     return A, np.stack([x, y], 1).astype(float)
 
 
-@pytest.mark.parametrize("periodic", [False, True])
-def test_geometric_ordering_reduces_fill_like_a_nested_dissection(periodic):
-    """On a grid (periodic in x or not) the geometric ordering is a permutation whose
-    fill is well below the banded (reverse Cuthill-McKee) ordering's and no worse than
-    the graph-only nested dissection's."""
-    A, xy = _grid(48, periodic)
-    n = A.shape[0]
-    perm = orderings.geometric_nested_dissection(orderings.symmetric_structure(A), xy)
-    assert np.array_equal(np.sort(perm), np.arange(n))
-    fills = {}
-    for ordering in ("geometric", "nd", "rcm"):
-        solver = make_solver("superlu", precision="double", ordering=ordering)
-        solver.set_coordinates(xy)
-        lu = solver.factor(A)
-        b = np.ones(n)
-        assert _rel(A, lu.solve(b), b) < 1e-9
-        fills[ordering] = lu.nnz_factor
-    assert fills["geometric"] < 0.7 * fills["rcm"]
-    assert fills["geometric"] <= 1.05 * fills["nd"]
-
-
-def test_separator_is_a_minimum_vertex_cover():
-    """On a path 0-1-2-3-4-5 cut between 2 and 3, the cover is one vertex; every crossing
-    edge of a random graph has an endpoint in the cover."""
-    S = sp.diags([1, 1], [-1, 1], shape=(6, 6), dtype=np.int8).tocsr()
-    a = np.arange(6) < 3
-    cover = orderings._min_vertex_cover(S.indptr, S.indices, a)
-    assert cover.size == 1 and cover[0] in (2, 3)
-    rng = np.random.default_rng(3)
-    R = sp.random(80, 80, density=0.06, random_state=4)
-    R = ((R + R.T) != 0).astype(np.int8).tocsr()
-    R.setdiag(0)
-    R.eliminate_zeros()
-    a = rng.random(80) < 0.5
-    cover = set(orderings._min_vertex_cover(R.indptr, R.indices, a).tolist())
-    u, v = R.nonzero()
-    cross = a[u] & ~a[v]
-    assert all(int(p) in cover or int(q) in cover for p, q in zip(u[cross], v[cross]))
-
-
-def test_auto_ordering_uses_positions_without_pymetis(system, monkeypatch):
-    monkeypatch.setattr(orderings, "_have_pymetis", lambda: False)
-    A, xy = _grid(20)
-    assert orderings.fill_reducing_ordering(A, "auto", xy=xy)[1] == "geometric"
-    assert orderings.fill_reducing_ordering(A, "auto")[1] == "nd"
-    assert orderings.fill_reducing_ordering(A, "auto", xy=xy[:-1])[1] == "nd"
-    with pytest.raises(LinearSolverError, match="positions"):
-        orderings.fill_reducing_ordering(A, "geometric")
-
-
 def _stokes_solid_jacobian(Re: float, nodes: int = 48):
     """The Newton matrix of a lone elastic particle one step into a developed shear
     flow, and the problem's ordering hints."""
@@ -369,7 +319,7 @@ def _stokes_solid_jacobian(Re: float, nodes: int = 48):
 
 
 def _factor_with(A, **hints):
-    solver = make_solver("superlu", precision="double", ordering="geometric")
+    solver = make_solver("superlu", precision="double", ordering="metis")
     solver.set_coordinates(**hints)
     lu = solver.factor(A)
     off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
@@ -378,9 +328,12 @@ def _factor_with(A, **hints):
 
 def test_ordering_hints_keep_stokes_solid_pivots_on_the_diagonal():
     """At Re = 0 a solid velocity's own row has no diagonal (no inertia, no viscosity):
-    the hints (stress before velocity before pressure in every block, a node's velocity
-    and stress kept together) must keep the pivots on the diagonal where the positions
-    alone do not, and cut the fill; with inertia they must not cost fill."""
+    the hints (a node's velocity, stress and pressure kept together in METIS's quotient
+    graph, stress before velocity before pressure in every chain) must keep the pivots
+    on the diagonal where METIS on the plain graph does not; with inertia there are no
+    groups and the ordering is METIS's own."""
+    from almansi.solve import regularize
+
     A, prob = _stokes_solid_jacobian(0.0)
     hints = prob.ordering_hints()
     assert set(hints) == {"xy", "priority", "groups"}
@@ -388,14 +341,19 @@ def test_ordering_hints_keep_stokes_solid_pivots_on_the_diagonal():
     lu_x, off_x = _factor_with(A, xy=hints["xy"])
     b = np.ones(A.shape[0])
     assert _rel(A, lu_h.solve(b), b) < 1e-8
-    assert off_h < 0.25 * off_x
-    assert lu_h.nnz_factor < 0.85 * lu_x.nnz_factor
+    assert off_h < 0.3 * off_x                  # measured: 146 against 722
+    pos, val = regularize.stokes_shift(prob)    # the matrix a run factors
+    P = A.copy()
+    P.data[pos] += val
+    _, off_hp = _factor_with(P, **hints)
+    _, off_xp = _factor_with(P, xy=hints["xy"])
+    assert off_hp == 0 and off_xp > 20          # measured: 0 and 57
     A1, prob1 = _stokes_solid_jacobian(0.125)
     hints1 = prob1.ordering_hints()
     assert "groups" not in hints1
     lu_h1, _ = _factor_with(A1, **hints1)
     lu_x1, _ = _factor_with(A1, xy=hints1["xy"])
-    assert lu_h1.nnz_factor <= 1.05 * lu_x1.nnz_factor
+    assert lu_h1.nnz_factor == lu_x1.nnz_factor
 
 
 def test_priority_orders_each_block_and_groups_stay_together():
@@ -408,8 +366,7 @@ def test_priority_orders_each_block_and_groups_stay_together():
     rng = np.random.default_rng(1)
     priority = rng.integers(0, 3, n)
     groups = np.arange(n) // 2                        # pairs of neighbouring points
-    for order in (orderings.geometric_nested_dissection(S, xy, priority=priority, groups=groups),
-                  nested_dissection(S, priority=priority, groups=groups)):
+    for order in (nested_dissection(S, priority=priority, groups=groups),):
         assert np.array_equal(np.sort(order), np.arange(n))
         pos = np.empty(n, int)
         pos[order] = np.arange(n)

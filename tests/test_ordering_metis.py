@@ -7,7 +7,6 @@ import scipy.sparse as sp
 from almansi.solve import ordering, quotient
 from almansi.solve.interface import make_solver
 
-pymetis = pytest.importorskip("pymetis")
 
 
 def _grid(m):
@@ -111,28 +110,36 @@ def test_quotient_metis_is_a_permutation_that_keeps_groups_and_priorities():
         assert np.all(np.diff(seq) >= 0)
 
 
-def test_quotient_metis_fill_is_close_to_plain_metis_and_beats_the_geometric_one():
+def test_quotient_metis_fill_is_close_to_plain_metis_and_beats_the_graph_only_one():
     S, xy, point, priority = _three_per_point(24)
     plain = _cholesky_fill(S, ordering.metis_ordering(S))
     quotient = _cholesky_fill(S, ordering.metis_ordering(S, groups=point, priority=priority,
                                                          xy=xy))
-    geometric = _cholesky_fill(S, ordering.geometric_nested_dissection(
-        S, xy, groups=point, priority=priority))
+    graph_only = _cholesky_fill(S, ordering.nested_dissection(S, groups=point,
+                                                             priority=priority))
     assert quotient <= 1.05 * plain            # measured: 172980 against 176094
-    assert quotient <= 0.9 * geometric         # and 220338
+    assert quotient <= 0.9 * graph_only        # and 235662
 
 
-def test_metis_through_the_solver_uses_the_hints():
+def test_auto_is_metis_and_uses_the_hints():
     S, xy, point, priority = _three_per_point(10)
     n = S.shape[0]
     A = (S.astype(float) + 9.0 * sp.identity(n)).tocsr()
-    solver = make_solver("superlu", precision="double", ordering="metis")
+    solver = make_solver("superlu", precision="double")
     solver.set_coordinates(xy, groups=point, priority=priority)
     lu = solver.factor(A)
     assert lu.ordering == "metis"
-    expected, used = ordering.fill_reducing_ordering(A, "metis", xy=xy, groups=point,
+    expected, used = ordering.fill_reducing_ordering(A, "auto", xy=xy, groups=point,
                                                      priority=priority)
     assert used == "metis"
     assert np.array_equal(lu._maps.perm, expected)
     b = np.arange(n, dtype=float)
     assert np.linalg.norm(A @ lu.solve(b) - b) <= 1e-10 * np.linalg.norm(b)
+
+
+def test_the_geometric_ordering_is_gone():
+    from almansi.errors import LinearSolverError
+
+    S, xy, _, _ = _three_per_point(4)
+    with pytest.raises(LinearSolverError, match="unknown ordering"):
+        ordering.fill_reducing_ordering(S, "geometric", xy=xy)

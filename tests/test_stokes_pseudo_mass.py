@@ -77,7 +77,7 @@ def test_the_pseudo_mass_keeps_the_pivots_on_the_diagonal_and_single_factors(sto
     b = np.random.default_rng(3).standard_normal(A.shape[0])
     out = {}
     for label, M in (("exact", A), ("shifted", P)):
-        s = make_solver("superlu", precision="single", ordering="geometric")
+        s = make_solver("superlu", precision="single", ordering="metis")
         s.set_coordinates(**prob.ordering_hints())
         lu = s.factor(M)
         x = lu.solve(b)

@@ -185,7 +185,7 @@ class FlowProblem:
     def dof_coordinates(self) -> np.ndarray:
         """Position of every unknown on the mesh as made, ``(n, 2)``: velocity at its
         node (a periodic pair at one of the two), pressure at its vertex, stress at its
-        node.  The geometric fill-reducing ordering cuts the mesh with these."""
+        node.  The METIS ordering joins the groups of unknowns that share a point."""
         m = self.mesh
         vel = np.zeros((m.n_vel, 2))
         vel[m.vel_dof] = m.nodes

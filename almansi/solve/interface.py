@@ -266,9 +266,9 @@ class LinearSolver:
     def set_coordinates(self, xy, *, groups=None, priority=None) -> None:
         """Positions ``(n, 2)`` of the unknowns of the matrices to come, and optionally
         their ``groups`` and elimination ``priority`` ``(n,)`` (see
-        :func:`almansi.solve.ordering.geometric_nested_dissection`): the geometric
-        ordering uses them for a matrix of that size (an ordering once made for a
-        pattern is kept)."""
+        :func:`almansi.solve.ordering.metis_ordering`): the fill-reducing ordering
+        uses them for a matrix of that size (an ordering once made for a pattern is
+        kept)."""
         self.coordinates = None if xy is None else np.asarray(xy, float)
         self.groups = None if groups is None else np.asarray(groups)
         self.priority = None if priority is None else np.asarray(priority)

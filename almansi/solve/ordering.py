@@ -1,21 +1,24 @@
-"""Symmetric fill-reducing orderings of sparse matrices, with numpy and scipy only.
+"""Symmetric fill-reducing orderings of sparse matrices.
 
 The structure ordered is that of ``A + A^T`` without the diagonal
 (:func:`symmetric_structure`).  :func:`fill_reducing_ordering` chooses among:
 
 ``"metis"``
-    METIS nested dissection, through the optional ``pymetis``;
-``"geometric"``
-    :func:`geometric_nested_dissection`: cuts the mesh along straight lines through the
-    positions of the unknowns (about 1.2x METIS's fill on our Jacobians);
+    :func:`metis_ordering`: METIS nested dissection through ``pymetis``, on the
+    quotient graph of the problem's groups of unknowns when it gives them (the Stokes
+    scene), on the graph itself otherwise;
 ``"nd"``
-    :func:`nested_dissection`: the graph-only nested dissection, by breadth-first level
-    sets (about 2x METIS's fill);
+    :func:`nested_dissection`: a graph-only nested dissection with numpy and scipy, by
+    breadth-first level sets (about 2x METIS's fill);
 ``"rcm"``, ``"natural"``
     reverse Cuthill-McKee, and no permutation;
 ``"auto"``
-    METIS when it can be imported, else the geometric one when positions are given,
-    else ``"nd"``.
+    METIS (``"nd"`` only if pymetis cannot be imported).
+
+almansi's own geometric nested dissection (straight cuts through the positions of the
+unknowns) was removed: on every measured scene METIS gives less fill, orders in half
+the time and runs as fast end to end, within the noise of a shared machine
+(docs/notes/2026-12-18-metis-default.md).
 
 Every ordering is returned as ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
 """
@@ -31,7 +34,6 @@ from almansi.solve.quotient import expand_order, join_coincident, quotient_graph
 __all__ = [
     "symmetric_structure",
     "nested_dissection",
-    "geometric_nested_dissection",
     "metis_ordering",
     "fill_reducing_ordering",
     "SYMMETRIC_ORDERINGS",
@@ -155,8 +157,16 @@ def nested_dissection(S, *, leaf_size: int = LEAF_SIZE, balance: float = BALANCE
     pseudo-peripheral vertex: among the levels leaving at least ``balance`` of the weight
     on either side the lightest is taken, trimmed to the vertices that actually touch the
     next level.  Both halves are ordered recursively, the separator last; subgraphs of
-    weight at most ``leaf_size`` are ordered by reverse Cuthill-McKee.  ``groups`` and
-    ``priority`` are as in :func:`geometric_nested_dissection`.
+    weight at most ``leaf_size`` are ordered by reverse Cuthill-McKee.
+
+    ``groups`` ``(n,)``, optional: labels of unknowns that must be eliminated together
+    (the merge then uses these labels instead of identical neighbourhoods).
+    ``priority`` ``(n,)``, optional: inside every leaf and every separator the unknowns
+    are eliminated by increasing priority (ties in the nested-dissection order).  A
+    saddle-point or stress-velocity system needs this: an unknown whose own equation has
+    no diagonal (a pressure; a solid's velocity when nothing but its stress acts on it)
+    must come after the unknowns whose elimination fills that diagonal in, or threshold
+    pivoting leaves the fill-reducing order.
 
     Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th (so the permuted
     matrix is ``A[perm][:, perm]``).
@@ -233,125 +243,6 @@ def nested_dissection(S, *, leaf_size: int = LEAF_SIZE, balance: float = BALANCE
     return expand_order(out, group, priority)
 
 
-def _min_vertex_cover(ip, ix, a):
-    """A minimum vertex cover of the edges between the vertex sets ``a`` and ``~a``.
-
-    Those edges form a bipartite graph; by Koenig's theorem a maximum matching gives a
-    minimum cover: the left vertices not reached by alternating paths from the unmatched
-    left vertices, and the right vertices that are.  Removing the cover disconnects the
-    two sets with as few vertices as that cut allows (the separator)."""
-    m = len(a)
-    rowid = np.repeat(np.arange(m), np.diff(ip))
-    cross = a[rowid] & ~a[ix]
-    u, v = rowid[cross], ix[cross]
-    if u.size == 0:
-        return np.zeros(0, np.int64)
-    left, ui = np.unique(u, return_inverse=True)
-    right, vi = np.unique(v, return_inverse=True)
-    M = sp.csr_matrix((np.ones(u.size, np.int8), (ui, vi)), shape=(left.size, right.size))
-    match = csgraph.maximum_bipartite_matching(M, perm_type="column")    # (n_left,)
-    right_match = np.full(right.size, -1, np.int64)
-    ok = match >= 0
-    right_match[match[ok]] = np.flatnonzero(ok)
-    seen_l = ~ok
-    seen_r = np.zeros(right.size, bool)
-    frontier = np.flatnonzero(seen_l)
-    while frontier.size:
-        cols, _ = _gather_rows(M.indptr, M.indices, frontier)
-        cols = np.unique(cols)
-        cols = cols[~seen_r[cols]]
-        seen_r[cols] = True
-        rows = right_match[cols]
-        rows = rows[rows >= 0]
-        rows = np.unique(rows[~seen_l[rows]])
-        seen_l[rows] = True
-        frontier = rows
-    return np.concatenate([left[~seen_l], right[seen_r]])
-
-
-def geometric_nested_dissection(S, xy, *, leaf_size: int = LEAF_SIZE,
-                                quantiles=(0.4, 0.5, 0.6), search_weight: int = 4096,
-                                groups=None, priority=None) -> np.ndarray:
-    """A nested-dissection ordering from the positions of the unknowns.
-
-    For finite-element matrices every unknown sits at a point ``xy[i]`` of the mesh,
-    and a straight cut through the mesh separates it with O(sqrt n) unknowns.  Each
-    subgraph is cut across each axis at a few quantiles of its points; the separator of
-    a cut is a minimum vertex cover of the edges that cross it
-    (:func:`_min_vertex_cover`), and the smallest separator (relative to the weight of
-    the smaller side) is taken; subgraphs lighter than ``search_weight`` are only cut
-    at the median of their longer extent (their separators are small anyway).  Periodic couplings need no special case: edges across
-    a periodic boundary cross the cut too and are covered.  Indistinguishable vertices
-    are merged first; subgraphs of weight at most ``leaf_size`` are ordered by reverse
-    Cuthill-McKee.
-
-    ``groups`` ``(n,)``, optional: labels of unknowns that must be eliminated together
-    (the merge then uses these labels instead of identical neighbourhoods).
-    ``priority`` ``(n,)``, optional: inside every leaf and every separator the unknowns
-    are eliminated by increasing priority (ties in the nested-dissection order).  A
-    saddle-point or stress-velocity system needs this: an unknown whose own equation has
-    no diagonal (a pressure; a solid's velocity when nothing but its stress acts on it)
-    must come after the unknowns whose elimination fills that diagonal in, or threshold
-    pivoting leaves the fill-reducing order.
-
-    Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
-    """
-    S = sp.csr_matrix(S)
-    n = S.shape[0]
-    xy = np.asarray(xy, float)
-    if xy.shape != (n, 2):
-        raise ValueError(f"xy must have shape ({n}, 2), got {xy.shape}")
-    if n == 0:
-        return np.zeros(0, np.int64)
-    Q, group, weight = _compress(S) if groups is None else quotient_graph(S, groups)
-    pts_all = np.zeros((Q.shape[0], 2))
-    pts_all[group] = xy                       # any member's point stands for its group
-    out: list[np.ndarray] = []
-
-    def leaf(ip, ix, ids):
-        if len(ids) > 2:
-            out.append(ids[csgraph.reverse_cuthill_mckee(_graph(ip, ix, len(ids)),
-                                                         symmetric_mode=True)])
-        else:
-            out.append(ids)
-
-    def split(ip, ix, ids, w, pts):
-        m = len(ids)
-        total = w.sum()
-        if total <= leaf_size or m <= 2:
-            leaf(ip, ix, ids)
-            return
-        best = None
-        search = total > search_weight
-        cuts = ([(axis, q) for axis in (0, 1) for q in quantiles] if search
-                else [(int(np.argmax(np.ptp(pts, axis=0))), 0.5)])
-        for axis, q in cuts:
-            a = pts[:, axis] < np.quantile(pts[:, axis], q)
-            wa = w[a].sum()
-            if wa == 0 or wa == total:
-                continue
-            cover = _min_vertex_cover(ip, ix, a)
-            in_sep = np.zeros(m, bool)
-            in_sep[cover] = True
-            small = min(w[a & ~in_sep].sum(), w[~a & ~in_sep].sum())
-            score = w[cover].sum() / max(small, 1)
-            if best is None or score < best[0]:
-                best = (score, a, in_sep)
-        if best is None:                        # all points coincide
-            leaf(ip, ix, ids)
-            return
-        _, a, in_sep = best
-        for part in (np.flatnonzero(a & ~in_sep), np.flatnonzero(~a & ~in_sep)):
-            if len(part):
-                sip, six = _subgraph(ip, ix, m, part)
-                split(sip, six, ids[part], w[part], pts[part])
-        out.append(ids[np.flatnonzero(in_sep)])
-
-    split(Q.indptr.astype(np.int64), Q.indices.astype(np.int64), np.arange(Q.shape[0]),
-          weight.astype(np.float64), pts_all)
-    return expand_order(out, group, priority)
-
-
 def _have_pymetis() -> bool:
     try:
         import pymetis  # noqa: F401
@@ -365,10 +256,7 @@ def _metis_perm(pymetis, ip, ix, weights=None) -> np.ndarray:
     xadj = np.ascontiguousarray(ip, dtype=np.int64)
     adjncy = np.ascontiguousarray(ix, dtype=np.int64)
     kw = {} if weights is None else {"vweights": np.ascontiguousarray(weights, np.int64)}
-    if hasattr(pymetis, "CSRAdjacency"):
-        perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(xadj, adjncy), **kw)
-    else:
-        perm, _ = pymetis.nested_dissection(xadj=xadj, adjncy=adjncy, **kw)
+    perm, _ = pymetis.nested_dissection(pymetis.CSRAdjacency(xadj, adjncy), **kw)
     return np.asarray(perm, dtype=np.int64)
 
 
@@ -377,23 +265,26 @@ def metis_ordering(S, groups=None, priority=None, xy=None) -> np.ndarray:
 
     Without ``groups`` the graph goes to METIS as it is (METIS merges indistinguishable
     vertices itself), and ``priority`` and ``xy`` are not used.  With ``groups`` ``(n,)``
-    (labels of unknowns to eliminate together, as in
-    :func:`geometric_nested_dissection`), joined across unknowns at the same position
+    (labels of unknowns to eliminate together, as in :func:`nested_dissection`), joined across unknowns at the same position
     when ``xy`` ``(n, 2)`` is given (a pressure then goes with the velocity and stress of
     its vertex), METIS orders the quotient graph, one vertex per group weighted by its
     size, so that no separator splits a group.  The groups are then expanded in that
     order, the unknowns of each chain of the quotient's elimination tree (a separator, a
-    supernode) by increasing ``priority`` ``(n,)``, ties in METIS's order.  This is how
-    the geometric ordering treats its blocks: at Re = 0 a solid's stresses come before
-    the velocities whose diagonal they fill in, the velocities before the pressures.
+    supernode) by increasing ``priority`` ``(n,)``, ties in METIS's order (as
+    :func:`nested_dissection` treats its leaves and separators): at Re = 0 a solid's
+    stresses come before the velocities whose diagonal they fill in, the velocities
+    before the pressures.  On the Stokes scene's Newton matrices (with the pseudo-mass of
+    :mod:`almansi.solve.regularize`) this keeps the factors in single precision, where
+    METIS on the plain graph pivots off the diagonal 210-1900 times and needs double
+    (docs/notes/2026-12-18-metis-default.md).
 
     Returns ``perm`` with ``perm[k]`` = the vertex eliminated k-th.
     """
     try:
         import pymetis
     except ImportError as exc:
-        raise LinearSolverError("ordering 'metis' needs pymetis: "
-                                "pip install pymetis") from exc
+        raise LinearSolverError("ordering 'metis' needs pymetis, a dependency of "
+                                "almansi: pip install pymetis") from exc
     S = sp.csr_matrix(S)
     n = S.shape[0]
     if n == 0:
@@ -411,20 +302,18 @@ def metis_ordering(S, groups=None, priority=None, xy=None) -> np.ndarray:
 
 
 #: Symmetric fill-reducing orderings :func:`fill_reducing_ordering` computes.
-SYMMETRIC_ORDERINGS = ("auto", "metis", "geometric", "nd", "rcm", "natural")
+SYMMETRIC_ORDERINGS = ("auto", "metis", "nd", "rcm", "natural")
 
 
 def fill_reducing_ordering(A, method: str = "auto", xy=None, groups=None, priority=None,
                            **nd_opts) -> tuple[np.ndarray, str]:
     """A symmetric fill-reducing permutation of ``A`` and the name of the method used.
 
-    ``method``: ``"auto"`` (METIS if pymetis is importable, else ``"geometric"`` when
-    the positions ``xy`` ``(n, 2)`` of the unknowns are given, else ``"nd"``),
-    ``"metis"``, ``"geometric"`` (:func:`geometric_nested_dissection`), ``"nd"``
-    (:func:`nested_dissection`), ``"rcm"`` (reverse Cuthill-McKee) or ``"natural"``.
-    The structure used is that of ``A + A^T`` without the diagonal.  ``groups`` and
-    ``priority`` (see :func:`geometric_nested_dissection`) are used by ``"geometric"`` and
-    ``"nd"``.
+    ``method``: ``"auto"`` (METIS; ``"nd"`` if pymetis cannot be imported), ``"metis"``
+    (:func:`metis_ordering`), ``"nd"`` (:func:`nested_dissection`), ``"rcm"`` (reverse
+    Cuthill-McKee) or ``"natural"``.  The structure used is that of ``A + A^T`` without
+    the diagonal.  ``groups`` and ``priority`` are used by ``"metis"`` and ``"nd"``, the
+    positions ``xy`` ``(n, 2)`` of the unknowns by ``"metis"`` (with ``groups``).
     """
     if method not in SYMMETRIC_ORDERINGS:
         raise LinearSolverError(f"unknown ordering '{method}' "
@@ -432,21 +321,14 @@ def fill_reducing_ordering(A, method: str = "auto", xy=None, groups=None, priori
     n = A.shape[0]
     if method == "natural":
         return np.arange(n), "natural"
-    has_xy = xy is not None and np.shape(xy) == (n, 2)
     if method == "auto":
-        method = "metis" if _have_pymetis() else ("geometric" if has_xy else "nd")
-    if method == "geometric" and not has_xy:
-        raise LinearSolverError("ordering 'geometric' needs the positions of the unknowns "
-                                f"(an ({n}, 2) array; see LinearSolver.set_coordinates)")
+        method = "metis" if _have_pymetis() else "nd"
     S = symmetric_structure(A)
     if method == "metis":
+        has_xy = xy is not None and np.shape(xy) == (n, 2)
         return metis_ordering(S, groups=groups, priority=priority,
                               xy=xy if has_xy else None), "metis"
-    if method == "geometric":
-        return geometric_nested_dissection(S, xy, leaf_size=nd_opts.get("leaf_size", LEAF_SIZE),
-                                           groups=groups, priority=priority), "geometric"
     if method == "rcm":
         return np.asarray(csgraph.reverse_cuthill_mckee(S, symmetric_mode=True),
                           np.int64), "rcm"
     return nested_dissection(S, groups=groups, priority=priority, **nd_opts), "nd"
-

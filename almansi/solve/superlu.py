@@ -2,9 +2,8 @@
 equilibrated matrix (registered as ``"superlu"``, always available).
 
 The fill-reducing permutation is a nested dissection of the graph of ``A + A^T``
-(:mod:`almansi.solve.ordering`): METIS when ``pymetis`` can be imported, otherwise the
-geometric nested dissection from the positions of the unknowns, or, without positions,
-the graph-only one.  The matrix is scaled by a few Ruiz equilibration sweeps before
+(:mod:`almansi.solve.ordering`): METIS, on the quotient graph of the problem's groups of
+unknowns when :meth:`LinearSolver.set_coordinates` gave them (the Stokes scene).  The matrix is scaled by a few Ruiz equilibration sweeps before
 factoring, so that the small threshold ``diag_pivot_thresh=0.001`` keeps nearly all
 pivots on the diagonal (off-diagonal pivots destroy the nested-dissection ordering).
 The first solve after every factorization checks the residual; a failed check switches
@@ -100,9 +99,9 @@ class SuperLUSolver(LinearSolver):
 
     Options
     -------
-    ordering : ``"auto"`` (default: METIS when pymetis is importable, else the geometric
-        nested dissection when :meth:`set_coordinates` gave the unknowns' positions, else
-        ``"nd"``), ``"metis"``, ``"geometric"``, ``"nd"``, ``"rcm"``, ``"natural"`` — a
+    ordering : ``"auto"`` (default: METIS, with the groups, priorities and positions
+        :meth:`set_coordinates` gave; ``"nd"`` if pymetis cannot be imported),
+        ``"metis"``, ``"nd"``, ``"rcm"``, ``"natural"`` — a
         symmetric permutation applied
         as ``P A P^T`` then ``splu(permc_spec="NATURAL", options={"SymmetricMode": True})``;
         or ``"colamd"``: SuperLU's own column ordering with its default options (the

@@ -2,23 +2,28 @@
 
 One particle (Ca = 0.2, H = 8, L = 16, developed shear flow, the paper's case of
 :func:`almansi.validation.paper.make_case`) from t = 0 to ``--t-end``, once per ordering
-(``--orderings``, default METIS and the geometric nested dissection) and Reynolds number
-(``--re``).  The SuperLU solver of the run is given the ordering before its first
-factorization; everything else is the case's default.  Then a remesh is forced and two
-more steps are taken: the first pays for a new pattern (ordering and symbolic work).
-Prints, per run: the steps, the CPU seconds (``time.process_time``) of the whole run, of
-the median step, of the first step after each remesh (the forced one included), the
-factorizations, the orderings computed and their CPU-independent wall seconds, and the
-Newton iterations.
+(``--orderings``, default METIS and the graph-only nested dissection "nd") and Reynolds
+number (``--re``).  The SuperLU solver of the run is given the ordering before its
+first factorization; everything else is the case's default.  Then a remesh is forced
+and two more steps are taken: the first pays for a new pattern (ordering and symbolic
+work).  Prints, per run: the steps, the CPU seconds (``time.process_time``) of the
+whole run, of the median step and of the first step after each remesh (the forced one
+included), the factorizations (how many kept single precision, their median fill), the
+orderings computed and the wall seconds they took, and the Newton iterations.
+
+docs/data/ordering_runs.json holds the runs of docs/notes/2026-12-18-metis-default.md:
+METIS against the geometric nested dissection that was then removed (commit 1152aae
+still has it).
 
     python -m tools.bench.bench_ordering_runs [--nodes 64] [--re 0 0.125] [--t-end 2]
-        [--orderings metis geometric] [--json docs/data/ordering_runs.json]
+        [--orderings metis nd] [--json runs.json]
 """
 from __future__ import annotations
 
 import argparse
 import json
 import pathlib
+import shlex
 import statistics
 import sys
 import time
@@ -26,6 +31,7 @@ import time
 from tools.bench import harness
 
 from almansi.simulation import Simulation
+from almansi.solve.superlu import SuperLUSolver
 from almansi.validation.paper import make_case, mesh_keys
 
 
@@ -81,7 +87,8 @@ def main(argv=None):
     ap.add_argument("--nodes", type=int, nargs="+", default=(64,))
     ap.add_argument("--re", type=float, nargs="+", default=(0.0, 0.125))
     ap.add_argument("--t-end", type=float, default=2.0)
-    ap.add_argument("--orderings", nargs="+", default=("metis", "geometric"))
+    ap.add_argument("--orderings", nargs="+", default=("metis", "nd"),
+                    choices=SuperLUSolver.ORDERINGS)
     ap.add_argument("--json", type=pathlib.Path, help="also write the rows to this file")
     harness.add_common(ap)
     a = ap.parse_args(argv)
@@ -103,7 +110,7 @@ def main(argv=None):
                       f"iterations", flush=True)
     if a.json:
         a.json.write_text(json.dumps(dict(
-            command="python -m tools.bench.bench_ordering_runs " + " ".join(
+            command="python -m tools.bench.bench_ordering_runs " + shlex.join(
                 sys.argv[1:] if argv is None else argv),
             machine=harness.machine(), rows=rows), indent=1) + "\n")
 

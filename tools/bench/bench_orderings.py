@@ -2,23 +2,25 @@
 
 One particle (Ca = 0.2, H = 8, L = 16, developed shear flow), the Jacobian of a step at
 t = 0.05 (``--t``), for each ordering SuperLU can use (``--orderings``, default all):
-"metis" (with the problem's ordering hints, ``FlowProblem.ordering_hints``: at Re = 0
-METIS orders the quotient graph of the hint groups, :func:`almansi.solve.ordering.metis_ordering`;
-at Re > 0 there are no groups and it is plain METIS), "metis, plain" (METIS on the graph
-as it is), "geometric" (the geometric nested dissection with the hints: stress before
-velocity before pressure in every block, and at Re = 0 a node's velocity and stress kept
-together), "geometric, xy only" (positions only), "nd" (graph-only nested dissection,
-with the hints) and "rcm" (reverse Cuthill-McKee).  At Re = 0 the matrix is the one a
-run factors, the Jacobian plus the pseudo-mass of :mod:`almansi.solve.regularize` on the
-solid's velocity rows ("+ pseudo-mass"); ``--exact`` adds the rows of the Jacobian itself.
-Prints nnz(L + U) and the pivots SuperLU took off the diagonal (both exact), the CPU
-seconds (``time.process_time``: the machine may be shared) of the ordering (median of
-3), of a factorization (median of 3) and of a back-solve (median of 5), in the precision
-a run would keep (``--precision``, default single: the solver's checked first solve
-switches to double when the float32 factors are not accurate enough; the last column).
-``--json PATH`` also writes the rows (docs/data/orderings.json).
+"metis" (the default, with the problem's ordering hints, ``FlowProblem.ordering_hints``:
+at Re = 0 METIS orders the quotient graph of the hint groups,
+:func:`almansi.solve.ordering.metis_ordering`; at Re > 0 there are no groups and it is
+plain METIS), "metis, plain" (METIS on the graph as it is), "nd" (the graph-only nested
+dissection, with the hints) and "rcm" (reverse Cuthill-McKee).  At Re = 0 the matrix is
+the one a run factors, the Jacobian plus the pseudo-mass of
+:mod:`almansi.solve.regularize` on the solid's velocity rows ("+ pseudo-mass");
+``--exact`` adds the rows of the Jacobian itself.  Prints nnz(L + U) and the pivots
+SuperLU took off the diagonal (both exact), the CPU seconds (``time.process_time``: the
+machine may be shared) of the ordering (median of 3), of a factorization (median of 3)
+and of a back-solve (median of 5), in the precision a run would keep (``--precision``,
+default single: the solver's checked first solve switches to double when the float32
+factors are not accurate enough; the last column).  ``--json PATH`` also writes the rows.
 
-``--pseudo-mass S ...`` (Re = 0) instead factors, with the geometric ordering and its
+docs/data/orderings.json holds the table of docs/notes/2026-12-18-metis-default.md,
+measured with the geometric nested dissection that was then removed (commit 1152aae
+still has it, and the "geometric" rows of this script).
+
+``--pseudo-mass S ...`` (Re = 0) instead factors, with the default ordering and the
 hints, the Jacobian plus S times the mass diagonal on the solid's velocity rows for
 each S, and prints the fill, the pivots off the diagonal, the error the float32 check
 measures and rho, the spectral radius of (J + E)^{-1} E (power iteration): the
@@ -26,7 +28,7 @@ contraction the inexact Jacobian adds to the modified Newton iteration.
 
     python -m tools.bench.bench_orderings [--nodes 100 150] [--re 0 0.125]
     python -m tools.bench.bench_orderings --nodes 64 100 150 --re 0 0.125 \\
-        --orderings metis "metis, plain" geometric --json docs/data/orderings.json
+        --orderings metis "metis, plain" --json orderings.json
     python -m tools.bench.bench_orderings --nodes 64 --re 0 --pseudo-mass 0 0.03 0.1 0.3 1 --t 5
 """
 from __future__ import annotations
@@ -34,6 +36,7 @@ from __future__ import annotations
 import argparse
 import json
 import pathlib
+import shlex
 import statistics
 import sys
 import time
@@ -83,7 +86,7 @@ def pseudo_mass_sweep(nodes: int, t: float, values, power_iterations: int = 30) 
         e[rows] = s * md
         P = A.copy()
         P.data[prob.pattern.diag] += e
-        solver = interface.make_solver("superlu", precision="single", ordering="geometric")
+        solver = interface.make_solver("superlu", precision="single", ordering="metis")
         solver.set_coordinates(**prob.ordering_hints())
         lu = solver.factor(P)
         off = int(np.count_nonzero(lu._lu.perm_r != np.arange(A.shape[0])))
@@ -113,19 +116,13 @@ def precision_used(A, R, name, hints) -> str:
 ROWS = {
     "metis": ("metis", "all"),                     # on the quotient graph of the groups
     "metis, plain": ("metis", "none"),             # the graph as it is
-    "geometric": ("geometric", "all"),
-    "geometric, xy only": ("geometric", "xy"),
     "nd": ("nd", "all"),
     "rcm": ("rcm", "none"),
 }
 
 
 def _hints(hints, which):
-    if which == "all":
-        return hints
-    if which == "xy":
-        return {"xy": hints["xy"]}
-    return {}
+    return hints if which == "all" else {}
 
 
 def _cpu(fn, repeats):
@@ -203,7 +200,7 @@ def main(argv=None):
                           flush=True)
     if a.json:
         a.json.write_text(json.dumps(dict(
-            command="python -m tools.bench.bench_orderings " + " ".join(
+            command="python -m tools.bench.bench_orderings " + shlex.join(
                 sys.argv[1:] if argv is None else argv),
             t=a.t, precision=a.precision, machine=harness.machine(), rows=results),
             indent=1) + "\n")
