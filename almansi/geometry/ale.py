@@ -196,12 +196,10 @@ class MeshMotion:
         self.gap_elements = gap_elements
         self.max_turn = max_turn
         n_v = mesh.vertices.shape[0]
-        x = mesh.vertices[:, 0]
-        tol = 1e-9 * max(mesh.L, mesh.H)
         fixed = np.zeros(n_v, bool)
         fixed[mesh.wall_bottom[mesh.wall_bottom < n_v]] = True
         fixed[mesh.wall_top[mesh.wall_top < n_v]] = True
-        fixed |= (np.abs(x - mesh.x0) < tol) | (np.abs(x - mesh.x0 - mesh.L) < tol)
+        fixed |= mesh.on_sides(mesh.vertices)       # the periodic sides (straight or winding)
         self.surface = np.concatenate(mesh.surfaces) if mesh.surfaces else np.zeros(0, int)
         fixed[self.surface] = True
         self.free = np.flatnonzero(~fixed)

@@ -39,7 +39,8 @@ triangles there went below the remesh angle (docs/notes/2026-12-17-large-ca-step
 
 The periodic cut.  The mesh is periodic across the line x = x0; :func:`choose_cut`
 places x0 in the widest x-interval that no particle polygon covers, so that no particle
-is ever cut by it.
+is ever cut by it.  Where the particles cover every x, the cut winds between them
+(:mod:`almansi.geometry.cut`).
 """
 from __future__ import annotations
 

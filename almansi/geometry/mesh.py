@@ -1,12 +1,14 @@
 """The mesh: a frozen bundle of plain arrays, never changed in place.
 
 A :class:`Mesh` holds the triangulation of the periodic channel
-``[x0, x0 + L] x [0, H]`` (straight-sided, or with quadratic particle surfaces when
+``[x0, x0 + L] x [0, H]``, or with a winding periodic cut x = c(y) the cell
+``c(y) <= x <= c(y) + L`` (``cut``: the polyline, :mod:`almansi.geometry.cut`; None for
+the straight cut x = x0) (straight-sided, or with quadratic particle surfaces when
 ``curved``: :mod:`almansi.geometry.curved`) and everything derived from it once:
 
 * P2 nodes (vertices, then edge midpoints) and the ``(n_t, 6)`` P2 connectivity;
-* periodic identification: nodes on ``x = x0 + L`` are the same unknowns as their
-  partners on ``x = x0`` (the mesher places matching boundary nodes);
+* periodic identification: nodes on ``x = c(y) + L`` are the same unknowns as their
+  partners on ``x = c(y)`` (the mesher places matching boundary nodes);
 * velocity DOFs (P2, continuous over the whole domain, periodic);
 * pressure DOFs (P1, continuous inside each region, discontinuous between regions:
   a vertex on a particle surface carries one pressure value per side);
@@ -21,6 +23,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from almansi.geometry import cut as _cut
 from almansi.geometry.curved import surface_midpoints
 from almansi.fem.elements import P2_EDGES
 
@@ -51,6 +54,8 @@ class Mesh:
                                                    # of surface edge (s_i, s_{i+1})
     curved: bool = False                           # surface midpoints on the cubic through
                                                    # the vertices (almansi.geometry.curved)
+    cut: np.ndarray = None                         # (m, 2) winding periodic cut, y from 0
+                                                   # to H (None: straight, x = x0)
 
     @property
     def n_particles(self) -> int:
@@ -59,6 +64,18 @@ class Mesh:
     @property
     def n_triangles(self) -> int:
         return self.triangles.shape[0]
+
+    def cut_x(self, y) -> np.ndarray:
+        """x of the periodic cut at heights ``y`` (``x0`` everywhere when it is straight)."""
+        return _cut.cut_x(self.cut, y, self.x0)
+
+    def wrap(self, points) -> np.ndarray:
+        """``points (m, 2)`` shifted by whole periods into the cell ``c(y) <= x < c(y) + L``."""
+        return _cut.wrap_x(points, self.L, self.x0, self.cut)
+
+    def on_sides(self, points) -> np.ndarray:
+        """Whether each of ``points (m, 2)`` lies on a periodic side, ``(m,)`` bool."""
+        return _cut.on_sides(points, self.L, 1e-9 * max(self.L, self.H), self.x0, self.cut)
 
     def with_vertices(self, vertices: np.ndarray) -> "Mesh":
         """The same topology on moved vertices (ALE): a new mesh sharing every
@@ -97,11 +114,14 @@ def _unique_edges(triangles: np.ndarray, n_v: int):
     return edges, inv.reshape(-1, 3)
 
 
-def _periodic_master(nodes: np.ndarray, x0: float, L: float, tol: float) -> np.ndarray:
-    """Map every node on ``x = x0 + L`` to its partner on ``x = x0`` (same y)."""
+def _periodic_master(nodes: np.ndarray, x0: float, L: float, tol: float,
+                     cut=None) -> np.ndarray:
+    """Map every node on ``x = c(y) + L`` to its partner on ``x = c(y)`` (same y; c the
+    polyline ``cut``, or x0 where it is None)."""
     master = np.arange(nodes.shape[0])
-    left = np.flatnonzero(np.abs(nodes[:, 0] - x0) < tol)
-    right = np.flatnonzero(np.abs(nodes[:, 0] - (x0 + L)) < tol)
+    c = x0 if cut is None else _cut.cut_x(cut, nodes[:, 1])
+    left = np.flatnonzero(np.abs(nodes[:, 0] - c) < tol)
+    right = np.flatnonzero(np.abs(nodes[:, 0] - (c + L)) < tol)
     if left.size != right.size:
         raise ValueError(f"periodic sides do not match: {left.size} nodes at x = x0, "
                          f"{right.size} at x = x0 + L")
@@ -109,13 +129,21 @@ def _periodic_master(nodes: np.ndarray, x0: float, L: float, tol: float) -> np.n
     ro = right[np.argsort(nodes[right, 1])]
     if np.max(np.abs(nodes[lo, 1] - nodes[ro, 1]), initial=0.0) > tol:
         raise ValueError("periodic sides do not match: node heights differ")
+    if cut is not None and np.max(np.abs(nodes[ro, 0] - nodes[lo, 0] - L), initial=0.0) > tol:
+        raise ValueError("periodic sides do not match: a right node is not its left "
+                         "partner shifted by L")
     master[ro] = lo
     return master
 
 
-def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False) -> Mesh:
+def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False,
+               cut=None) -> Mesh:
     """Derive P2 topology, periodic DOF maps and tags from a plain triangulation;
-    ``curved``: quadratic particle surfaces (:mod:`almansi.geometry.curved`)."""
+    ``curved``: quadratic particle surfaces (:mod:`almansi.geometry.curved`); ``cut``:
+    the polyline ``(m, 2)`` of a winding periodic cut (None: straight at x0)."""
+    if cut is not None:
+        cut = np.array(cut, dtype=np.float64).reshape(-1, 2)
+        x0 = float(cut[0, 0])
     vertices = np.ascontiguousarray(vertices, dtype=np.float64)
     triangles = np.ascontiguousarray(triangles, dtype=np.int64)
     region = np.ascontiguousarray(region, dtype=np.int64)
@@ -124,7 +152,7 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False
     nodes = np.vstack([vertices, 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])])
     cells = np.hstack([triangles, n_v + tri_edge])                     # (n_t, 6)
     tol = 1e-9 * max(L, H)
-    master = _periodic_master(nodes, x0, L, tol)
+    master = _periodic_master(nodes, x0, L, tol, cut)
     uniq, vel_dof = np.unique(master, return_inverse=True)
     # pressure: one DOF per (periodic vertex, region)
     n_regions = int(region.max()) + 1 if region.size else 1
@@ -155,7 +183,7 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False
                 p_region=(pkeys % n_regions).astype(np.int64),
                 p_vertex=(pkeys // n_regions).astype(np.int64),
                 wall_bottom=wall_bottom, wall_top=wall_top, surface_mid=tuple(surface_mid),
-                curved=bool(curved))
+                curved=bool(curved), cut=cut)
 
 
 def signed_areas(mesh_or_vertices, triangles=None) -> np.ndarray:

@@ -1,12 +1,16 @@
 """Conforming meshes of the periodic channel with `triangle`.
 
-The channel ``[x0, x0 + L] x [0, H]`` is one region (the fluid, attribute 0); each
+The channel ``[x0, x0 + L] x [0, H]`` (or, with a winding periodic cut x = c(y), the
+cell ``c(y) <= x <= c(y) + L``: :mod:`almansi.geometry.cut`) is one region (the fluid,
+attribute 0); each
 particle surface is a closed polygon of the requested number of nodes and encloses its
 own region (attribute k + 1).  The outer boundary nodes are placed here and triangle is
 told to add none on any segment (switch ``YY``: ``Y`` alone protects only the outer
 boundary, and would let triangle split a particle surface, an interior segment), so the
-nodes on ``x = x0`` and ``x = x0 + L`` pair up for periodicity and every surface keeps
-exactly its nodes.  Element size is graded from the surface spacing of each particle,
+nodes on ``x = c(y)`` and ``x = c(y) + L`` pair up for periodicity and every surface
+keeps exactly its nodes.  A winding cut's side nodes are its vertices and, between
+them, nodes graded along each of its pieces; the right side is the left one shifted by
+L.  Element size is graded from the surface spacing of each particle,
 
     h(x) = min(h_far, min_k (h_k(x) + g * dist(x, surface_k))),   h_k(x) the spacing of
     surface k at its node nearest to x,
@@ -23,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 import triangle as tr
 
-from almansi.geometry.gaps import SurfaceDistance, choose_cut, gap_size, surface_targets, wrap_into
+from almansi.geometry import cut as cutlib
+from almansi.geometry.gaps import SurfaceDistance, gap_size, surface_targets
 from almansi.geometry.mesh import Mesh, build_mesh, signed_areas
 from almansi.geometry.resample import resample_polygon, spacing_needs_resample
 
@@ -95,9 +100,38 @@ def _graded_nodes(a: float, b: float, hfun, n_sample: int = 4001) -> np.ndarray:
     return np.interp(np.linspace(0, cum[-1], n + 1), cum, s)
 
 
+def _side_nodes(cut, L: float, H: float, hfun, hw: float, far_size: float) -> np.ndarray:
+    """Nodes ``(n, 2)`` of the left side along the polyline ``cut``, bottom to top: its
+    vertices and nodes graded along its arc length by the size at the side and at its
+    image, none closer to a vertex than half the size there."""
+    seg = np.linalg.norm(np.diff(cut, axis=0), axis=1)
+    sv = np.concatenate([[0.0], np.cumsum(seg)])                  # arc length of vertices
+
+    def at(s):
+        return np.stack([np.interp(s, sv, cut[:, 0]), np.interp(s, sv, cut[:, 1])], 1)
+
+    def h(s):
+        p = at(s)
+        y = p[:, 1]
+        return np.minimum(np.minimum(hfun(p), hfun(p + np.array([L, 0.0]))),
+                          np.where(np.minimum(y, H - y) < hw, hw, far_size))
+    sg = _graded_nodes(0.0, float(sv[-1]), h)[1:-1]
+    if sg.size and sv.size > 2:
+        near = np.abs(sg[:, None] - sv[None, 1:-1]) < 0.5 * h(sv[1:-1])[None, :]
+        sg = sg[~near.any(1)]
+    s_all = np.concatenate([sg, sv])
+    is_vertex = np.concatenate([np.full(sg.size, -1), np.arange(sv.size)])
+    order = np.argsort(s_all, kind="stable")
+    nodes = at(s_all[order])
+    v = is_vertex[order]
+    nodes[v >= 0] = cut[v[v >= 0]]
+    return nodes
+
+
 def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: float,
                  wall_size: float | None, gap_elements: float, x0: float = 0.0,
-                 min_angle: float = MIN_ANGLE, max_passes: int = MAX_SIZE_PASSES) -> Mesh:
+                 min_angle: float = MIN_ANGLE, max_passes: int = MAX_SIZE_PASSES,
+                 cut=None) -> Mesh:
     """Mesh the periodic channel with the given particle shapes.
 
     Parameters
@@ -111,16 +145,25 @@ def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: flo
     gap_elements : elements across the thinnest gap (0: no gap refinement).
     x0 : position of the periodic cut (the channel is ``[x0, x0 + L] x [0, H]``).
     min_angle, max_passes : triangle's quality bound and the size-refinement passes.
+    cut : a winding periodic cut, the polyline ``(m, 2)`` from y = 0 to y = H
+        (:mod:`almansi.geometry.cut`; ``x0`` is then its x at y = 0), or None.
 
     The sizes are the case's ``mesh`` settings and have no default here.
     """
     shapes = list(shapes)
+    if cut is not None:
+        cut = np.array(cut, dtype=np.float64).reshape(-1, 2)
+        if cut[0, 1] != 0.0 or cut[-1, 1] != H or np.any(np.diff(cut[:, 1]) <= 0):
+            raise MeshError("the periodic cut must run from y = 0 to y = H, upwards")
+        x0 = float(cut[0, 0])
     for k, s in enumerate(shapes):
         p = s.points
         if p[:, 1].min() <= 0 or p[:, 1].max() >= H:
             raise MeshError(f"particle {k} crosses a wall")
-        if p[:, 0].min() <= x0 or p[:, 0].max() >= x0 + L:
+        if cut is None and (p[:, 0].min() <= x0 or p[:, 0].max() >= x0 + L):
             raise MeshError(f"particle {k} crosses the periodic cut x = {x0:g}")
+        if cut is not None and not cutlib.inside_cell(p, L, cut=cut):
+            raise MeshError(f"particle {k} crosses the winding periodic cut")
     hfun = _size_function(shapes, far_size, grading, L, H, gap_elements)
     hw = far_size if wall_size is None else wall_size
 
@@ -133,15 +176,27 @@ def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: flo
     hy = lambda y: np.minimum(np.minimum(along(np.stack([np.full_like(y, x0), y], 1)),
                                          along(np.stack([np.full_like(y, x0 + L), y], 1))),
                               np.where(np.minimum(y, H - y) < hw, hw, far_size))
-    xb = _graded_nodes(x0, x0 + L, hx_b)
-    xt = _graded_nodes(x0, x0 + L, hx_t)
-    ys = _graded_nodes(0.0, H, hy)
-    outer = np.vstack([
-        np.stack([xb, np.zeros_like(xb)], 1)[:-1],                   # bottom, left to right
-        np.stack([np.full_like(ys, x0 + L), ys], 1)[:-1],            # right, upwards
-        np.stack([xt[::-1], np.full_like(xt, H)], 1)[:-1],           # top, right to left
-        np.stack([np.full_like(ys, x0), ys[::-1]], 1)[:-1],          # left, downwards
-    ])
+    if cut is None:
+        xb = _graded_nodes(x0, x0 + L, hx_b)
+        xt = _graded_nodes(x0, x0 + L, hx_t)
+        ys = _graded_nodes(0.0, H, hy)
+        outer = np.vstack([
+            np.stack([xb, np.zeros_like(xb)], 1)[:-1],               # bottom, left to right
+            np.stack([np.full_like(ys, x0 + L), ys], 1)[:-1],        # right, upwards
+            np.stack([xt[::-1], np.full_like(xt, H)], 1)[:-1],       # top, right to left
+            np.stack([np.full_like(ys, x0), ys[::-1]], 1)[:-1],      # left, downwards
+        ])
+    else:
+        xh = float(cut[-1, 0])
+        xb = _graded_nodes(x0, x0 + L, hx_b)
+        xt = _graded_nodes(xh, xh + L, hx_t)
+        side = _side_nodes(cut, L, H, hfun, hw, far_size)             # bottom to top
+        outer = np.vstack([
+            np.stack([xb, np.zeros_like(xb)], 1)[:-1],               # bottom, left to right
+            (side + np.array([L, 0.0]))[:-1],                        # right, upwards
+            np.stack([xt[::-1], np.full_like(xt, H)], 1)[:-1],       # top, right to left
+            side[::-1][:-1],                                         # left, downwards
+        ])
     n_o = outer.shape[0]
     verts = [outer]
     segs = [np.stack([np.arange(n_o), (np.arange(n_o) + 1) % n_o], 1)]
@@ -176,7 +231,7 @@ def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: flo
         offset += n
     if not np.allclose(v[:offset], pslg["vertices"]):
         raise MeshError("triangle moved an input vertex")
-    return build_mesh(v, tri, region, surfaces, L, H, x0)
+    return build_mesh(v, tri, region, surfaces, L, H, x0, cut=cut)
 
 
 def case_shapes(case) -> list[ParticleShape]:
@@ -204,24 +259,39 @@ def case_shapes(case) -> list[ParticleShape]:
     return out
 
 
-def initial_cut(case) -> float:
-    """The periodic cut of a case's first mesh: x = 0 unless a particle lies across it,
-    else the middle of the widest x-interval free of particles."""
-    shapes = case_shapes(case)
+def initial_cut(case, shapes=None):
+    """The periodic cut of a case's first mesh, ``(x0, cut)``: x = 0 unless a particle
+    lies across it, else the middle of the widest x-interval free of particles, else (the
+    particles cover every x) a winding cut (:func:`almansi.geometry.cut.place_cut`; cut
+    None for a straight one).
+
+    Raises
+    ------
+    CaseError : the particles leave no room for any periodic cut.
+    """
+    from almansi.errors import CaseError
+    shapes = case_shapes(case) if shapes is None else shapes
     if not shapes:
-        return 0.0
+        return 0.0, None
     clearance = CUT_CLEARANCE_AT_START * min(p.diameter for p in case.particles)
-    return choose_cut([s.points for s in shapes], case.channel.L, 0.0, keep_if=clearance)
+    base = min(np.pi * p.diameter / case.mesh.surface_nodes for p in case.particles)
+    try:
+        return cutlib.place_cut([s.points for s in shapes], case.channel.L, case.channel.H,
+                                x0=0.0, keep_if=clearance,
+                                clearance=cutlib.CLEARANCE_SPACINGS * base)
+    except MeshError as exc:
+        raise CaseError(f"{case.source}: {exc}") from None
 
 
 def case_mesh(case) -> Mesh:
     """The initial mesh of a case, its particles wrapped into the channel of the cut
     chosen by :func:`initial_cut`."""
     c, m = case.channel, case.mesh
-    x0 = initial_cut(case)
-    pts, _ = wrap_into([s.points for s in case_shapes(case)], x0, c.L)
+    shapes = case_shapes(case)
+    x0, cut = initial_cut(case, shapes)
+    pts, _ = cutlib.wrap_polygons([s.points for s in shapes], c.L, x0, cut)
     return channel_mesh(c.L, c.H, [ParticleShape(P) for P in pts], far_size=m.far_size,
-                        grading=m.grading, wall_size=m.wall_size, x0=x0,
+                        grading=m.grading, wall_size=m.wall_size, x0=x0, cut=cut,
                         gap_elements=m.gap_elements).with_curved(m.curved_surfaces)
 
 
@@ -247,8 +317,7 @@ def perturb_interior(mesh: Mesh, fraction: float, seed: int = 0) -> Mesh:
     np.minimum.at(size, e[:, 1], length)
     size[~np.isfinite(size)] = 0.0                 # a vertex on no edge (none in a mesh)
     tol = 1e-9 * max(mesh.L, mesh.H)
-    fixed = ((np.abs(v[:, 1]) < tol) | (np.abs(v[:, 1] - mesh.H) < tol)
-             | (np.abs(v[:, 0] - mesh.x0) < tol) | (np.abs(v[:, 0] - mesh.x0 - mesh.L) < tol))
+    fixed = ((np.abs(v[:, 1]) < tol) | (np.abs(v[:, 1] - mesh.H) < tol) | mesh.on_sides(v))
     if mesh.surfaces:
         fixed[np.concatenate(mesh.surfaces)] = True
     rng = np.random.default_rng(seed)

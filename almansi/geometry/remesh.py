@@ -5,8 +5,11 @@ A remesh has three parts; the first two are here, on the geometry alone.
 1. *The plan* (:func:`plan_remesh`): where the periodic cut goes and what the particle
    surfaces are.  The cut x = x0 stays unless a surface node has come within
    ``cut_clearance`` of it; then it moves to the middle of the widest x-interval free of
-   particles (:func:`~almansi.geometry.gaps.choose_cut`), and each surface is shifted by a whole
-   period into the new channel ``[x0, x0 + L]``.  A surface keeps its nodes exactly
+   particles (:func:`~almansi.geometry.gaps.choose_cut`), or, where the particles leave
+   no clear straight cut, it becomes a winding cut x = c(y)
+   (:func:`~almansi.geometry.cut.place_cut`; a winding cut stays while it keeps half its
+   clearance), and each surface is shifted by a whole period into the new cell
+   ``c(y) <= x <= c(y) + L``.  A surface keeps its nodes exactly
    unless their spacing has drifted from its target (the base spacing, refined in
    narrow gaps, :func:`~almansi.geometry.gaps.surface_targets`); then it is redistributed along a
    spline at the target spacing with its area kept (:mod:`almansi.geometry.resample`).
@@ -23,7 +26,8 @@ import numpy as np
 
 from dataclasses import dataclass
 
-from almansi.geometry.gaps import choose_cut, surface_targets, wrap_into
+from almansi.geometry import cut as cutlib
+from almansi.geometry.gaps import surface_targets
 from almansi.geometry.mesh import Mesh, build_mesh, signed_areas
 from almansi.geometry.meshgen import ParticleShape, channel_mesh
 from almansi.geometry.quality import min_angles, radius_ratios
@@ -73,11 +77,12 @@ class RemeshPlan:
     shifts: np.ndarray              # (n_particles,) int: new = old - shifts[k] * L
     kept: tuple                     # per particle: whether its old nodes are kept
     reason: str = ""
+    cut: np.ndarray | None = None   # (m, 2) winding cut (None: straight at x0)
 
 
 def plan_remesh(mesh: Mesh, *, base_spacing, gap_elements: float, cut_clearance: float,
                 max_turn: float, resample: bool = True,
-                resample_all: bool = False) -> RemeshPlan:
+                resample_all: bool = False, winding_clearance: float | None = None) -> RemeshPlan:
     """Plan a remesh of ``mesh`` (at its current vertex positions).
 
     Parameters
@@ -91,11 +96,25 @@ def plan_remesh(mesh: Mesh, *, base_spacing, gap_elements: float, cut_clearance:
         is refined there (0: none; :func:`~almansi.geometry.gaps.surface_targets`).
     resample_all : redistribute every surface at its target spacing, drifted or not
         (at the end of a refined start-up).
+    winding_clearance : the clearance a winding cut keeps from the surfaces (default
+        :data:`~almansi.geometry.cut.CLEARANCE_SPACINGS` times the smallest base
+        spacing).
+
+    Raises
+    ------
+    MeshError : no periodic cut can be placed (:func:`~almansi.geometry.cut.place_cut`).
     """
     polys = [mesh.vertices[s].copy() for s in mesh.surfaces]
-    x0 = choose_cut(polys, mesh.L, mesh.x0, keep_if=cut_clearance)
-    polys, shifts = wrap_into(polys, x0, mesh.L)
-    why = [] if x0 == mesh.x0 else [f"periodic cut moved to x = {x0:.4g}"]
+    if winding_clearance is None:
+        winding_clearance = (cutlib.CLEARANCE_SPACINGS * float(np.min(base_spacing))
+                             if len(polys) else 0.0)
+    x0, cut = cutlib.place_cut(polys, mesh.L, mesh.H, x0=mesh.x0, cut=mesh.cut,
+                               keep_if=cut_clearance, clearance=winding_clearance)
+    polys, shifts = cutlib.wrap_polygons(polys, mesh.L, x0, cut)
+    if cut is not None and cut is not mesh.cut:
+        why = [f"winding periodic cut placed ({cut.shape[0] - 1} pieces, from x = {x0:.4g})"]
+    else:
+        why = [] if (x0 == mesh.x0 and cut is mesh.cut) else [f"periodic cut moved to x = {x0:.4g}"]
     kept = [True] * len(polys)
     if (resample or resample_all) and polys:
         targets = surface_targets(polys, mesh.L, mesh.H, gap_elements, base_spacing, max_turn)
@@ -109,7 +128,7 @@ def plan_remesh(mesh: Mesh, *, base_spacing, gap_elements: float, cut_clearance:
                 why.append(f"surface {k} redistributed ({reason}; {P.shape[0]} -> "
                            f"{polys[k].shape[0]} nodes)")
     return RemeshPlan(x0=float(x0), polygons=tuple(polys), shifts=shifts, kept=tuple(kept),
-                      reason="; ".join(why))
+                      reason="; ".join(why), cut=cut)
 
 
 def remesh(mesh: Mesh, X: np.ndarray, *, far_size: float, grading: float,
@@ -133,15 +152,17 @@ def remesh(mesh: Mesh, X: np.ndarray, *, far_size: float, grading: float,
     if plan is None:
         plan = RemeshPlan(x0=mesh.x0, polygons=tuple(X[s].copy() for s in mesh.surfaces),
                           shifts=np.zeros(mesh.n_particles, dtype=np.int64),
-                          kept=(True,) * mesh.n_particles)
+                          kept=(True,) * mesh.n_particles, cut=mesh.cut)
     shapes = [ParticleShape(np.asarray(P, dtype=np.float64)) for P in plan.polygons]
     new = channel_mesh(mesh.L, mesh.H, shapes, far_size=far_size, grading=grading,
-                       wall_size=wall_size, x0=plan.x0, gap_elements=gap_elements)
+                       wall_size=wall_size, x0=plan.x0, gap_elements=gap_elements,
+                       cut=plan.cut)
     # the mesher keeps input nodes; make the copies bit-identical regardless
     v = new.vertices
     if any(not np.array_equal(v[sn], s.points) for sn, s in zip(new.surfaces, shapes)):
         v = v.copy()
         for sn, s in zip(new.surfaces, shapes):
             v[sn] = s.points
-        new = build_mesh(v, new.triangles, new.region, new.surfaces, new.L, new.H, new.x0)
+        new = build_mesh(v, new.triangles, new.region, new.surfaces, new.L, new.H, new.x0,
+                         cut=new.cut)
     return new.with_curved(mesh.curved)

@@ -40,8 +40,7 @@ def probe(stepper, state, points: np.ndarray) -> dict:
     """v, p and tau at ``points (m, 2)``: arrays ``vx, vy, p, txx, txy, tyy`` of (m,)."""
     mesh = stepper.mesh_at(state)
     prob = stepper.problem
-    points = np.array(points, dtype=np.float64).reshape(-1, 2)
-    points[:, 0] = mesh.x0 + np.mod(points[:, 0] - mesh.x0, mesh.L)   # into the channel
+    points = mesh.wrap(points)                                # into the channel's cell
     tri, bary = locate(mesh, points)
     if np.any(tri < 0):
         raise ValueError(f"probe points outside the mesh: {np.asarray(points)[tri < 0].tolist()}")

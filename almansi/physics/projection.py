@@ -100,8 +100,7 @@ class Projector:
         kept = (True,) * n_part if plan is None else plan.kept
         self.pairs = _surface_pairs(old, new, kept)
         loc = TriangleLocator(old.vertices, old.triangles)
-        L, x0 = old.L, old.x0
-        wrap = lambda p: np.column_stack([x0 + np.mod(p[:, 0] - x0, L), p[:, 1]])
+        wrap = old.wrap                         # into the old cell (straight or winding cut)
         self.n_reg = n_reg = int(max(old.region.max(), new.region.max())) + 1
 
         # velocity: P2 at one node per new velocity DOF
@@ -150,10 +149,9 @@ class Projector:
         tri, bary = loc.locate(wrap(new.vertices))
         self._vert = (bary, old.triangles[tri])                     # (n_v_new, 3) each
         # walls and periodic sides do not move in the new mesh at any level
-        x, y = new.vertices[:, 0], new.vertices[:, 1]
+        y = new.vertices[:, 1]
         tol = 1e-9 * max(new.L, new.H)
-        self._fixed = ((np.abs(y) < tol) | (np.abs(y - new.H) < tol)
-                       | (np.abs(x - new.x0) < tol) | (np.abs(x - new.x0 - new.L) < tol))
+        self._fixed = (np.abs(y) < tol) | (np.abs(y - new.H) < tol) | new.on_sides(new.vertices)
 
     def unknowns(self, U: np.ndarray) -> np.ndarray:
         """One level of unknowns on the old layout -> ``(new_problem.n,)``."""

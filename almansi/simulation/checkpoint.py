@@ -9,7 +9,8 @@ and the case a Simulation that continues exactly as the original would have.  Th
 ``mesh.*``
     the mesh of the current problem (it changes at every remesh): reference vertices,
     triangles, regions, surface loops (concatenated, with their lengths), ``L``, ``H``,
-    ``x0``.  The problem is rebuilt with :func:`~almansi.simulation.setup.build_problem` on
+    ``x0`` and, when the periodic cut winds, ``cut`` (its polyline, :mod:`almansi.geometry.cut`;
+    absent for the straight cut).  The problem is rebuilt with :func:`~almansi.simulation.setup.build_problem` on
     :func:`~almansi.geometry.mesh.build_mesh` of these arrays.
 ``history.<i>.<field>``, ``state.*``
     the time levels of ``sim.history`` (oldest first), field by field; a field that is
@@ -143,7 +144,7 @@ def snapshot(sim) -> dict[str, np.ndarray]:
                               surfaces=(np.concatenate(mesh.surfaces) if mesh.surfaces
                                         else np.zeros(0, np.int64)),
                               surface_sizes=np.array([s.size for s in mesh.surfaces], np.int64),
-                              L=mesh.L, H=mesh.H, x0=mesh.x0))
+                              L=mesh.L, H=mesh.H, x0=mesh.x0, cut=mesh.cut))
     history = list(sim.history)
     snap["history.n"] = np.asarray(len(history))
     snap["history.maxlen"] = np.asarray(-1 if sim.history.maxlen is None else sim.history.maxlen)
@@ -171,7 +172,8 @@ def snapshot(sim) -> dict[str, np.ndarray]:
 class SnapshotParts:
     """The pieces of a snapshot that :meth:`Simulation.restore` rebuilds a simulation from."""
 
-    mesh: dict                      # vertices, triangles, region, L, H, x0
+    mesh: dict                      # vertices, triangles, region, L, H, x0 (and cut, the
+                                    # polyline of a winding periodic cut, when there is one)
     surfaces: list                  # surface loops of the mesh
     history: list                   # time levels, oldest first
     maxlen: int | None              # of the history deque

@@ -378,7 +378,8 @@ class Simulation:
                                   f"{len(case.particles)}")
         m = parts.mesh
         mesh = build_mesh(m["vertices"], m["triangles"], m["region"], surfaces,
-                          m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces)
+                          m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces,
+                          cut=m.get("cut"))
         sim = cls(case, problem=build_problem(case, mesh))
         history = deque(parts.history, maxlen=parts.maxlen)
         state = history[parts.index] if parts.index >= 0 else parts.state

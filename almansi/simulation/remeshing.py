@@ -2,7 +2,8 @@
 
 :func:`remesh_reason` says why the current mesh must go ('' when it need not): poor
 element quality (``mesh.remesh_min_angle``, ``remesh_radius_ratio``,
-``remesh_area_change``), a particle near the periodic cut, or a surface whose node
+``remesh_area_change``), a particle near the periodic cut (straight, or winding between
+the particles where no straight cut is clear: :mod:`almansi.geometry.cut`), or a surface whose node
 spacing no longer follows its target (a narrow gap, a stretched surface).  The quality
 bounds are those of the case, but never above :data:`MADE_QUALITY_FRACTION` times what
 the mesher achieved on the current mesh: where a surface leaves `triangle` no better
@@ -20,7 +21,8 @@ from collections import deque
 import numpy as np
 
 from almansi.errors import SolverFailure
-from almansi.geometry.gaps import choose_cut, cut_clearance, surface_targets
+from almansi.geometry import cut as cutlib
+from almansi.geometry.gaps import surface_targets
 from almansi.geometry.mesh import signed_areas
 from almansi.geometry.quality import min_angles, radius_ratios
 from almansi.geometry.remesh import needs_remesh, plan_remesh, remesh
@@ -74,14 +76,21 @@ def remesh_reason(sim) -> str:
         if bad:
             return why
     polys = [mesh.vertices[s] for s in mesh.surfaces]
-    c = cut_clearance(polys, mesh.x0, mesh.L)
-    if c < CUT_TRIGGER * sim.diameters.min():
+    c = cutlib.clearance_of(polys, mesh.L, mesh.H, mesh.x0, mesh.cut)
+    winding = winding_clearance(sim)
+    trigger = (CUT_TRIGGER * sim.diameters.min() if mesh.cut is None
+               else 0.5 * cutlib.KEEP_FRACTION * winding)
+    if c < trigger:
         try:
-            alt = choose_cut(polys, mesh.L, mesh.x0, CUT_KEEP * sim.diameters.min())
-        except ValueError as exc:       # the particles' x-extents cover the period
+            x0, cut = cutlib.place_cut(polys, mesh.L, mesh.H, x0=mesh.x0, cut=mesh.cut,
+                                       keep_if=CUT_KEEP * sim.diameters.min(),
+                                       clearance=winding)
+        except ValueError as exc:       # no straight and no winding cut is clear
             raise SolverFailure(f"{exc} (t = {sim.state.t:.6g})") from exc
-        if cut_clearance(polys, alt, mesh.L) > 2 * c:      # only if it helps
-            return f"a particle is {c:.3g} from the periodic cut x = {mesh.x0:.4g}"
+        if cutlib.clearance_of(polys, mesh.L, mesh.H, x0, cut) > 2 * c:   # only if it helps
+            where = (f"x = {mesh.x0:.4g}" if mesh.cut is None else
+                     f"(winding, from x = {mesh.x0:.4g})")
+            return f"a particle is {c:.3g} from the periodic cut {where}"
     max_turn = sim.case.surface_turn_limit()
     if m.gap_elements > 0 or max_turn > 0:
         targets = surface_targets(polys, mesh.L, mesh.H, m.gap_elements, sim.base_spacing,
@@ -95,6 +104,12 @@ def remesh_reason(sim) -> str:
     return ""
 
 
+def winding_clearance(sim) -> float:
+    """The clearance a winding periodic cut keeps from the surfaces:
+    :data:`~almansi.geometry.cut.CLEARANCE_SPACINGS` times the smallest base spacing."""
+    return cutlib.CLEARANCE_SPACINGS * float(np.min(sim.base_spacing))
+
+
 def remesh_now(sim, reason: str = "forced", resample_all: bool = False) -> None:
     """Remesh ``sim`` from its current surfaces (moving the periodic cut and
     redistributing surface nodes where needed, or, with ``resample_all``, on every
@@ -105,7 +120,7 @@ def remesh_now(sim, reason: str = "forced", resample_all: bool = False) -> None:
     plan = plan_remesh(mesh, base_spacing=sim.base_spacing, gap_elements=m.gap_elements,
                        cut_clearance=CUT_KEEP * sim.diameters.min(),
                        max_turn=sim.case.surface_turn_limit(),
-                       resample_all=resample_all)
+                       resample_all=resample_all, winding_clearance=winding_clearance(sim))
     new_mesh = remesh(sim.problem.mesh, sim.state.X, far_size=m.far_size,
                       grading=m.grading, wall_size=m.wall_size, plan=plan,
                       gap_elements=m.gap_elements)

@@ -190,7 +190,8 @@ def continued_simulation(case: Case):
     if len(parts.surfaces) != len(case.particles) or src.X.shape != m["vertices"].shape:
         raise CaseError(f"{where}: {CHECKPOINT}: the stored state does not fit its mesh")
     mesh = build_mesh(np.array(src.X, float), m["triangles"], m["region"], parts.surfaces,
-                      m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces)
+                      m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces,
+                      cut=m.get("cut"))
     problem = build_problem(case, mesh)
     if src.U.shape != (problem.n,):
         raise CaseError(f"{where}: {CHECKPOINT}: the stored state does not fit its mesh")
