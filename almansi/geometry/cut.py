@@ -218,6 +218,16 @@ def clearance_of(polygons, L: float, H: float, x0: float = 0.0, cut=None,
     return float(np.min(field(sample_polyline(cut, step))))
 
 
+def crosses(polygons, x0: float, L: float) -> bool:
+    """Whether a polygon lies across the straight cut x = x0 (mod L): an edge whose
+    ends are on the two sides of it (its x relative to the cut jumps by about L)."""
+    for P in polygons:
+        r = np.mod(np.asarray(P)[:, 0] - x0, L)
+        if np.any(np.abs(np.diff(np.append(r, r[0]))) > 0.5 * L):
+            return True
+    return False
+
+
 def max_slope(cut) -> float:
     """Largest |dx/dy| of a polyline (0 for the straight cut)."""
     if cut is None:
@@ -347,7 +357,8 @@ def place_cut(polygons, L: float, H: float, *, x0: float = 0.0, cut=None,
     if not polygons:
         return float(x0), cut
     if cut is None:
-        if cut_clearance(polygons, x0, L) >= max(keep_if, 1e-300):
+        if (cut_clearance(polygons, x0, L) >= max(keep_if, 1e-300)
+                and not crosses(polygons, x0, L)):
             return float(x0), None
     elif clearance_of(polygons, L, H, cut=cut) >= KEEP_FRACTION * clearance:
         return float(x0), cut
