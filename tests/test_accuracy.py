@@ -39,6 +39,9 @@ def test_a_tighter_request_never_asks_for_less(ca):
         assert (prior["mesh"] <= acc.MESH_SHARE * c.accuracy * (1 + 1e-9)
                 or c.surface_nodes == acc.NODES_MAX)
         assert prior["time"] <= acc.TIME_SHARE * c.accuracy * (1 + 1e-9) or c.tol == acc.TOL_MIN
+        left = (1 - acc.MESH_SHARE - acc.TIME_SHARE - acc.STEADY_SHARE) * c.accuracy
+        assert (acc.K_S * acc.range_model(c.surface_nodes, c.tol) <= left * (1 + 1e-9)
+                or c.surface_nodes == acc.NODES_MAX)
 
 
 def test_a_case_with_accuracy_resolves_to_the_chosen_settings():
@@ -61,6 +64,19 @@ def test_a_case_with_accuracy_resolves_to_the_chosen_settings():
     plain = case_from_dict(ONE)
     assert plain.run.accuracy is None and "[run]" not in case_to_toml(plain)
     assert plain.time.steady_measure == "range"
+
+
+def test_choose_false_keeps_the_settings_as_written():
+    # what case.resolved.toml writes: a run resumes with what it ran, whatever the model
+    case = with_accuracy(1e-3, run={"choose": False}, mesh={"surface_nodes": 40},
+                         time={"tol": 2e-3})
+    assert (case.mesh.surface_nodes, case.time.tol, case.time.t_end) == (40, 2e-3, 10.0)
+    assert case.time.steady_measure == "range"           # nothing chosen
+    text = case_to_toml(with_accuracy(1e-3))
+    assert "[run]\naccuracy = 0.001\nchoose = false\n" in text
+    # and an override of the written case chooses again
+    again = override_case(with_accuracy(1e-3), ["flow.Ca=0.5"])
+    assert again.run.choose and again.mesh.surface_nodes == acc.choose(1e-3, [0.5]).surface_nodes
 
 
 def test_several_particles_take_the_largest_mesh_term():
@@ -87,6 +103,13 @@ def test_setting_a_chosen_key_otherwise_is_refused(section, key, value):
         with_accuracy(1e-3)
 
 
+def test_accuracy_needs_a_steady_state_of_particles():
+    with pytest.raises(CaseError, match=r"run\.accuracy: the case has no particles"):
+        case_from_dict({"run": {"accuracy": 1e-3}, "channel": {"particle_free": True}})
+    with pytest.raises(CaseError, match=r"run\.accuracy: only with steady wall motion"):
+        with_accuracy(1e-3, channel={"stop_time": 5.0})
+
+
 @pytest.mark.parametrize("a", [1e-5, 0.5, 0.0])
 def test_an_accuracy_out_of_range_is_refused(a):
     with pytest.raises(CaseError, match=r"run\.accuracy: must be"):
@@ -98,7 +121,8 @@ def test_the_constants_are_the_fit():
     assert acc.CA_FIT == tuple(model["ca_fit"])
     assert np.allclose(acc.LOG_C, model["log_c"], rtol=0, atol=1e-3)
     assert np.allclose(acc.P_FIT, model["p"], rtol=0, atol=1e-3)
-    for name in ("C_T", "SAFETY", "K_S"):
+    assert np.allclose(acc.C_T, model["c_t"], rtol=1e-3, atol=0)
+    for name in ("SAFETY", "K_S", "R_LOG", "R_N", "R_TOL"):
         assert math.isclose(getattr(acc, name), model[name.lower()], rel_tol=1e-3), name
     assert acc.WINDOW == model["window"]
     # the a priori part bounds every point of the fit
@@ -145,3 +169,16 @@ def test_summary_carries_the_accuracy(tmp_path):
     assert abs(p["D"] / 0.2039 - 1) < 0.05
     on_disk = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert on_disk["accuracy"]["estimated"] == a["estimated"]
+
+
+def test_a_sweep_chooses_per_point(tmp_path):
+    from almansi.simulation.sweep import load_sweep
+    (tmp_path / "case.toml").write_text('[run]\naccuracy = 1e-3\n[[particles]]\n'
+                                        'center = [8.0, 4.0]\n')
+    (tmp_path / "sweep.toml").write_text('base = "case.toml"\n[parameters]\n'
+                                         '"flow.Ca" = [0.05, 0.5]\n"run.accuracy" = [1e-2, 1e-3]\n')
+    points = load_sweep(tmp_path / "sweep.toml").points
+    for p in points:
+        c = acc.choose(p.case.run.accuracy, [p.case.flow.Ca])
+        assert (p.case.mesh.surface_nodes, p.case.time.tol) == (c.surface_nodes, c.tol)
+    assert len({p.case.mesh.surface_nodes for p in points}) > 1

@@ -5,8 +5,8 @@ The model, for the relative error of a particle's steady D and of its inclinatio
 (phi relative to 90 degrees, as the steady stop measures it), both taken as the mean over
 the last ``WINDOW`` time units of steady tank-treading::
 
-    err = SAFETY * (c(Ca) * n**-p(Ca)  +  C_T * tol)     a priori
-        + change + K_S * range                           a posteriori
+    err = SAFETY * (c(Ca) * n**-p(Ca)  +  c_t(Ca) * tol)     a priori
+        + change + K_S * range                                a posteriori
 
 ``n`` is ``mesh.surface_nodes`` (the element sizes following it as
 :func:`almansi.validation.paper.mesh_keys` scales them: ``far_size`` 0.25 x 150 / n, at
@@ -18,8 +18,12 @@ mean.  ``c`` and ``p`` are fitted at each Ca of :data:`CA_FIT` (p by least squar
 log error, kept within [1, 2]: the lasting oscillation falls at second order, and a
 steeper fit over a few noisy points would promise too much on finer meshes; c then the
 smallest that bounds every point at that Ca); between them log err is interpolated
-linearly in log Ca, beyond them the nearest is used.  The constants are fitted by ``python -m tools.studies.accuracy_model --fit`` on
-one particle at Re = 0.125, H/d = 8, L/d = 16, from rest, Ca = 0.05, 0.2 and 0.5,
+linearly in log Ca, beyond them the nearest is used.  ``c_t`` (:data:`C_T`, per Ca,
+interpolated linearly in log Ca) is the largest shift of the means that another
+tolerance makes against tol = 1e-3 on the same mesh, over tol + 1e-3: about 0.003 at
+Ca <= 0.2, where the step barely moves the steady state, and 0.11 at Ca = 0.5.
+The constants are fitted by ``python -m tools.studies.accuracy_model --fit`` on one
+particle at Re = 0.125, H/d = 8, L/d = 16, from rest, Ca = 0.05, 0.2 and 0.5,
 32-100 surface nodes and tol 3e-4-1e-2, against the converged values of
 docs/data/ca_sweep_precise.csv; the runs are in docs/data/accuracy_runs.json, the fit
 and its residuals in docs/data/accuracy_model.json (tests/test_accuracy.py keeps the
@@ -29,20 +33,29 @@ them.
 
 A request ``a`` is met by spending its parts so (:func:`choose`)::
 
-    SAFETY * mesh term <= MESH_SHARE a       the fewest surface nodes (a multiple of 4)
-    SAFETY * time term <= TIME_SHARE a       the loosest time.tol (1e-4 to 1e-2)
-    change             <= STEADY_SHARE a     time.steady_tol, with steady_measure = "mean"
+    SAFETY * mesh term <= 0.6 a     the fewest surface nodes (a multiple of 4, 32-400)
+    SAFETY * time term <= 0.1 a     the loosest time.tol (two figures, 1e-4 to 1e-3)
+    change             <= 0.1 a     time.steady_tol, with time.steady_measure = "mean"
+    K_S * range        <= 0.2 a     a tighter time.tol, then more nodes
 
-leaving ``1 - MESH_SHARE - TIME_SHARE - STEADY_SHARE`` of it for ``K_S * range``.  With
-several particles the largest mesh term of their capillary numbers counts.  Outside the
-fit's conditions (another Re, confinement, several particles, other element sizes or
-numerics) the estimate is an extrapolation, and summary.json says so.
+The range is modelled for that, ``range = exp(R_LOG) n^R_N tol^R_TOL`` (least squares on
+log range over the fit's runs: a typical range, 0.2-4% at 100-32 nodes; a loose
+tolerance makes the lasting oscillation larger, 2% at 48-64 nodes and tol 1e-2 against
+0.4% at 1e-3, though it barely moves the mean); the run measures its own.  No tolerance
+looser than 1e-3 is chosen: at 1e-2 the oscillation is 2-5x larger and the early window
+means drift (Ca = 0.05, 32 nodes: the mean stopped at t = 10.5 was 1.6e-3 off the mean
+at t = 20, 5x its change at the stop), for 15% fewer steps.  Fewer than 32 nodes are never chosen: at Ca = 0.5, 24 nodes were both worse
+and 4x dearer than 48 (docs/data/accuracy_runs_sample01.json).  With several particles
+the largest mesh term of their capillary numbers counts.  Outside the fit's conditions (another Re,
+confinement, several particles, more than 100 nodes, a refined start-up) the estimate is
+an extrapolation, and summary.json says so (``how.extrapolated``).
 
 The keys a request chooses (:data:`CHOSEN`) are its own: a case that sets one of them to
 another value than the request would choose is refused (the message says which and
 what), so that a case never silently runs other settings than its accuracy asks for; the
-same value is accepted, so that ``case.resolved.toml`` (which writes every key) reads
-back.  ``time.t_end``, when unset, becomes ``T_END_CAP``, a cap: the run ends at its
+same value is accepted.  With ``run.choose = false`` they are taken as written and the
+run only estimates the accuracy they reach; ``case.resolved.toml`` writes that, so that a
+run directory resumes with the settings it ran even after the model is refitted.  ``time.t_end``, when unset, becomes ``T_END_CAP``, a cap: the run ends at its
 steady state.
 """
 from __future__ import annotations
@@ -57,11 +70,14 @@ from almansi.errors import CaseError
 # -------------------------------------------------------------------------- the model
 #: Fitted constants (docs/data/accuracy_model.json).
 CA_FIT = (0.05, 0.2, 0.5)
-LOG_C = (0.0629, -1.755, 0.4019)
-P_FIT = (1.7664, 1.3792, 1.8317)
-C_T = 0.1099
+LOG_C = (0.173, -1.5136, 0.441)
+P_FIT = (1.7912, 1.4459, 1.8891)
+C_T = (0.1971, 0.01086, 0.1362)
 SAFETY = 1.0
-K_S = 0.02103
+K_S = 0.01955
+R_LOG = 3.3918
+R_N = -1.5038
+R_TOL = 0.3855
 #: Window of the steady means (time units): about one period of the lasting oscillation.
 WINDOW = 6.5
 #: Conditions of the fit: what the estimate is not an extrapolation in.
@@ -72,9 +88,9 @@ FIT_CONDITIONS = {"flow.Re": 0.125, "channel.H / diameter": 8.0,
                   "channel.L / diameter": 16.0, "particles": 1}
 
 # -------------------------------------------------------------------------- the choice
-MESH_SHARE, TIME_SHARE, STEADY_SHARE = 0.6, 0.1, 0.15
-NODES_MIN, NODES_MAX, NODES_STEP = 24, 400, 4
-TOL_MIN, TOL_MAX = 1e-4, 1e-2
+MESH_SHARE, TIME_SHARE, STEADY_SHARE = 0.6, 0.1, 0.1
+NODES_MIN, NODES_MAX, NODES_STEP = 32, 400, 4
+TOL_MIN, TOL_MAX = 1e-4, 1e-3
 T_END_CAP = 40.0
 #: The paper's element sizes at 150 surface nodes, scaled as mesh_keys does.
 PAPER_NODES, PAPER_FAR_SIZE, FAR_SIZE_CAP, GRADING = 150, 0.25, 0.5, 0.2
@@ -102,7 +118,10 @@ def keys_set(d: dict) -> tuple[str, ...]:
 def unset_chosen(d: dict, case) -> dict:
     """Remove from the table ``d`` written from ``case`` the keys of :data:`OWN` that the
     case did not set itself (defaults, or what its request chose), so that overrides of
-    it (another Ca, another request) choose them again; ``d`` is changed in place."""
+    it (another Ca, another request) choose them again, and give ``run.choose`` back its
+    value in the case (the written case says false); ``d`` is changed in place."""
+    if case.run.accuracy is not None:
+        d.setdefault("run", {})["choose"] = case.run.choose
     for dotted in OWN:
         if dotted not in case.set_keys:
             sec, key = dotted.split(".")
@@ -117,9 +136,14 @@ def mesh_term(nodes: int, ca: float) -> float:
     return float(np.exp(np.interp(math.log(ca), np.log(CA_FIT), at_fit)))
 
 
-def time_term(tol: float) -> float:
-    """The fitted time-step error C_T tol (without SAFETY)."""
-    return C_T * tol
+def range_model(nodes: int, tol: float) -> float:
+    """The modelled relative range of D and phi over a window, exp(R_LOG) n^R_N tol^R_TOL."""
+    return math.exp(R_LOG) * nodes ** R_N * tol ** R_TOL
+
+
+def time_term(tol: float, ca: float) -> float:
+    """The fitted time-step error c_t(Ca) tol (without SAFETY)."""
+    return float(np.interp(math.log(ca), np.log(CA_FIT), C_T)) * tol
 
 
 @dataclasses.dataclass(frozen=True)
@@ -170,26 +194,35 @@ def choose(accuracy: float, cas) -> Choice:
     nodes = NODES_MIN
     while nodes < NODES_MAX and max(mesh_term(nodes, ca) for ca in cas) > target:
         nodes += NODES_STEP
-    ca = max(cas, key=lambda c: mesh_term(nodes, c))
-    tol = round_down(TIME_SHARE * accuracy / (SAFETY * C_T)) if C_T > 0 else TOL_MAX
+    c_t = max(time_term(1.0, c) for c in cas)
+    tol = round_down(TIME_SHARE * accuracy / (SAFETY * c_t)) if c_t > 0 else TOL_MAX
     tol = min(TOL_MAX, max(TOL_MIN, tol))
+    # the lasting oscillation's share: a tighter tolerance, then more nodes
+    residual = (1.0 - MESH_SHARE - TIME_SHARE - STEADY_SHARE) * accuracy
+    while K_S * range_model(nodes, tol) > residual:
+        if R_TOL > 0 and tol > TOL_MIN:
+            tol = max(TOL_MIN, round_down(
+                (residual / (K_S * range_model(nodes, 1.0))) ** (1.0 / R_TOL)))
+            if K_S * range_model(nodes, tol) <= residual * (1 + 1e-9):
+                break
+        if nodes >= NODES_MAX:
+            break
+        nodes += NODES_STEP
+    ca = max(cas, key=lambda c: mesh_term(nodes, c))
     return Choice(accuracy=accuracy, ca=ca, surface_nodes=nodes, far_size=far_size(nodes),
                   grading=GRADING, tol=tol,
                   steady_tol=round_down(STEADY_SHARE * accuracy), steady_window=WINDOW)
 
 
 def round_down(x: float) -> float:
-    """The largest of 1, 2, 3 or 5 x 10^k that is at most ``x`` (> 0)."""
-    k = math.floor(math.log10(x) + 1e-12)
-    for m in (5, 3, 2, 1):
-        if m * 10.0 ** k <= x * (1 + 1e-12):
-            return float(f"{m}e{k}")
-    return float(f"1e{k}")
+    """``x`` (> 0) rounded down to two significant figures."""
+    k = math.floor(math.log10(x)) - 1
+    return float(f"{math.floor(x / 10.0 ** k * (1 + 1e-12))}e{k}")
 
 
 def a_priori(nodes: int, tol: float, ca: float) -> dict:
     """The a priori terms at these settings, SAFETY included."""
-    m, t = SAFETY * mesh_term(nodes, ca), SAFETY * time_term(tol)
+    m, t = SAFETY * mesh_term(nodes, ca), SAFETY * time_term(tol, ca)
     return {"mesh": m, "time": t, "total": m + t}
 
 
@@ -218,8 +251,15 @@ def apply_accuracy(d: dict, sections: dict, source: str) -> dict:
         If the case sets a key the request chooses to another value.
     """
     accuracy = sections["run"].accuracy
-    if accuracy is None:
+    if accuracy is None or not sections["run"].choose:
         return sections
+    if not sections["particles"]:
+        raise CaseError(f"{source}: run.accuracy: the case has no particles; the accuracy "
+                        "is that of their steady D and phi")
+    if sections["channel"].wall_motion != "steady":
+        raise CaseError(f"{source}: run.accuracy: only with steady wall motion (got "
+                        f"{sections['channel'].wall_motion!r}); the accuracy is that of a "
+                        "steady state")
     cas = [p.Ca if p.Ca is not None else sections["flow"].Ca for p in sections["particles"]]
     choice = choose(accuracy, cas)
     new = {"mesh": {}, "time": {}}
@@ -250,9 +290,10 @@ def chosen_note(case) -> list[str]:
     """Comment lines for ``case.resolved.toml``: what the request chose."""
     if case.run.accuracy is None:
         return []
-    c = choose(case.run.accuracy, [case.particle_ca(i) for i in range(len(case.particles))])
-    keys = ", ".join(f"{s}.{k} = {v!r}" for (s, k), v in c.values().items())
-    return [f"run.accuracy = {case.run.accuracy:g} chose {keys} (almansi/config/accuracy.py)"]
+    keys = ", ".join(f"{s}.{k} = {getattr(getattr(case, s), k)!r}" for s, k in CHOSEN)
+    how = "chose" if case.run.choose else "was given"
+    return [f"run.accuracy = {case.run.accuracy:g} {how} {keys} (almansi/config/accuracy.py); "
+            "choose = false keeps them as written"]
 
 
 def extrapolation(case) -> list[str]:
@@ -339,11 +380,12 @@ def accuracy_summary(case, times, D, phi, stopped_steady: bool) -> dict:
         "settings": {f"{s}.{k}": getattr(getattr(case, s), k) for s, k in CHOSEN}
                     | {"time.t_end": case.time.t_end},
         "how": {
-            "model": ("SAFETY (c(Ca) n^-p(Ca) + C_T tol) a priori, + change + K_S "
+            "model": ("SAFETY (c(Ca) n^-p(Ca) + c_t(Ca) tol) a priori, + change + K_S "
                       "range of the window means (a posteriori); relative, phi relative "
                       "to 90 degrees"),
             "constants": {"CA_FIT": list(CA_FIT), "LOG_C": list(LOG_C),
-                          "P_FIT": list(P_FIT), "C_T": C_T, "SAFETY": SAFETY, "K_S": K_S},
+                          "P_FIT": list(P_FIT), "C_T": list(C_T), "SAFETY": SAFETY,
+                          "K_S": K_S, "R_LOG": R_LOG, "R_N": R_N, "R_TOL": R_TOL},
             "window": window,
             "fit": ("tools/studies/accuracy_model.py on docs/data/accuracy_runs.json "
                     "(one particle, Re 0.125, H/d 8, from rest, Ca 0.05-0.5, 32-100 "

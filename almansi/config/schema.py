@@ -253,6 +253,10 @@ class RunConfig:
         "time.t_end from its error model and reports the accuracy it estimates in "
         "summary.json (almansi/config/accuracy.py); set those keys yourself only to the "
         "values it chooses.", ge=ACCURACY_MIN, le=ACCURACY_MAX, reason=ACCURACY_REASON))
+    choose: bool = field(default=True, compare=False, metadata=_rule(
+        "With accuracy: true: it chooses those keys; false: they are taken as written and "
+        "summary.json only estimates the accuracy they reach (case.resolved.toml writes "
+        "false, so that a run resumes with the settings it ran whatever the model is now)."))
 
 
 #: The default Newton tolerance: ``NEWTON_TOL_FRACTION`` x ``time.tol``, at most

@@ -339,8 +339,9 @@ def case_to_toml(case: Case) -> str:
                 blocks.append(_table("[[particles]]", p))
         elif name == "run":
             if case.run.accuracy is not None:      # no [run] block without a request
+                as_run = dataclasses.replace(case.run, choose=False)   # the keys as run
                 blocks.append("".join(f"# {line}\n" for line in chosen_note(case))
-                              + _table("[run]", case.run))
+                              + _table("[run]", as_run))
         elif name == "suspension":
             if case.suspension is not None:
                 blocks.append("".join(f"# {line}\n" for line in suspension_notes(case)))

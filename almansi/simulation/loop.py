@@ -480,7 +480,11 @@ class _Run:
         if case.channel.wall_motion == "oscillatory":
             summary["oscillatory"] = oscillatory_summary(rundir.path, case.channel)
         if case.run.accuracy is not None:        # [run] accuracy: what it reached
-            summary["accuracy"] = run_accuracy(case, read_timeseries(rundir.path), message)
+            summary["accuracy"] = acc = run_accuracy(case, read_timeseries(rundir.path),
+                                                     message)
+            log.info("accuracy: requested %g, estimated %s%s", acc["requested"],
+                     "-" if acc["estimated"] is None else f"{acc['estimated']:.2g}",
+                     "" if acc["reached"] else " (not reached)")
         summary["rheology"] = rheology_averages(read_timeseries(rundir.path),
                                                 case.output.rheology_from)
         rundir.write_summary(summary)

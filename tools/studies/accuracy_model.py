@@ -2,28 +2,40 @@
 
 One particle (Re = 0.125, H = 8, L = 16, from rest, element sizes of
 almansi.validation.paper.mesh_keys) at Ca = 0.05, 0.2 and 0.5, over surface nodes x
-``time.tol``.  Each run goes to ``--t-end`` and keeps D(t) every 0.1 time units, so that
-any steady criterion can be replayed on it afterwards; its error is that of the mean of D
-over the last ``--window`` time units against the converged value of
-docs/data/ca_sweep_precise.csv (150 surface nodes, refined start-up, tol 1e-4, steady to
-0.1%).
+``time.tol``.  Each run goes to ``--t-end`` and keeps D(t) and phi(t) at every output
+time (0.5, the default interval), so that any steady criterion can be replayed on it
+afterwards; its error is that
+of the means of D and phi over the last :data:`WINDOW` time units against the converged
+values of docs/data/ca_sweep_precise.csv (150 surface nodes, refined start-up, tol 1e-4,
+steady to 0.1%).
 
     python -m tools.studies.accuracy_model --measure [--ca 0.05 0.2 0.5] [--nodes 32 48 64 100]
-                                           [--tols 1e-3] [--t-end 20] [--resume]
-    python -m tools.studies.accuracy_model --fit      # fit the model, write docs/data/accuracy_model.json
+                                           [--tols 1e-3] [--t-end 20] [--trace transported]
+    python -m tools.studies.accuracy_model --reuse OLD.json [--ca ...] [--nodes ...] [--tols ...]
+    python -m tools.studies.accuracy_model --fit
 
-``--measure`` runs the missing (Ca, nodes, tol) points one after the other in this
-process (one core) and stores them in docs/data/accuracy_runs.json: figures, step and
-Newton counts, CPU seconds (``time.process_time``) and the D(t) trace.  ``--fit`` reads
-that file and fits, by least squares on log error,
+The stored runs were made by ``--measure --nodes 32 48 64 --tols 1e-3 1e-2`` (every Ca);
+the 100-node runs (tol 1e-3, every Ca) were taken from the earlier set with ``--reuse
+docs/data/accuracy_runs_sample01.json --nodes 100`` (at 100 nodes the steps, 414-510 to
+t = 20, were not capped by its sampling), their traces at every 0.5.  ``--measure`` runs the missing points one after the other in this process (one
+core) and adds them to docs/data/accuracy_runs.json: figures, step and Newton counts, CPU
+seconds (``time.process_time``) and the traces.
 
-    err(n, tol, Ca) = c(Ca) n^-p(Ca)  +  c_t tol
+``--fit`` reads that file and fits
 
-(at each Ca p fitted by least squares and kept in [1, 2], c then the smallest that bounds
-every point; log err interpolated linearly in log Ca between them), where
-err is the larger relative error of the window means of D and phi (phi relative to 90
-degrees); it stores the fitted constants, the points it used and their residuals in
-docs/data/accuracy_model.json, the file almansi/config/accuracy.py reads.
+    err(n, tol, Ca) = c(Ca) n^-p(Ca)  +  c_t(Ca) tol
+
+where err is the larger relative error of the window means of D and phi (phi relative to
+90 degrees).  At each Ca, p by least squares on log err (runs at tol <= 1e-3), kept in
+:data:`P_RANGE`, then c the smallest that bounds every point (an envelope); log err is
+interpolated linearly in log Ca between the fitted Ca.  c_t, per Ca, is the largest shift
+of the means that another tol makes against tol = 1e-3 on the same mesh, over tol +
+1e-3 (interpolated linearly in log Ca).  The
+steady term K_S: the mean stop of almansi.simulation.steady replayed on every run, the
+largest (error of the stopped means against the end's - their change) / their range.
+It writes the constants, the points with their residuals and the replayed stops to
+docs/data/accuracy_model.json and prints the constants as almansi/config/accuracy.py
+holds them (tests/test_accuracy.py checks that they agree).
 """
 from __future__ import annotations
 
@@ -42,7 +54,11 @@ RUNS = ROOT / "docs" / "data" / "accuracy_runs.json"
 MODEL = ROOT / "docs" / "data" / "accuracy_model.json"
 PRECISE = ROOT / "docs" / "data" / "ca_sweep_precise.csv"
 WORK_PRECISION = ROOT / "docs" / "data" / "work_precision.json"
-SAMPLE = 0.1
+#: Sampling interval of the traces: the default output interval.  A run lands on every
+#: output time, so sampling more often caps its step: an earlier set of runs, sampled
+#: every 0.1 (docs/data/accuracy_runs_sample01.json), took at least 200 steps to t = 20
+#: whatever the tolerance and so hid most of the time error at tol 3e-3 and 1e-2.
+SAMPLE = 0.5
 
 
 def references() -> dict[float, float]:
@@ -51,14 +67,16 @@ def references() -> dict[float, float]:
         return {float(r["flow.Ca"]): float(r["p0_D"]) for r in csv.DictReader(f)}
 
 
-def one_run(ca: float, nodes: int, tol: float, t_end: float) -> dict:
-    """Run one point in this process; D(t) every SAMPLE time units."""
+def one_run(ca: float, nodes: int, tol: float, t_end: float, trace: str | None = None) -> dict:
+    """Run one point in this process; D(t) every SAMPLE time units (``trace``: another
+    solver.stress_trace than the default)."""
     from almansi.simulation import Simulation
     from almansi.validation.paper import make_case, mesh_keys
 
     w0, c0 = time.perf_counter(), time.process_time()
     case = make_case(flow={"Re": 0.125, "Ca": ca}, mesh=mesh_keys(nodes),
-                     time={"t_end": t_end, "tol": tol})
+                     time={"t_end": t_end, "tol": tol},
+                     solver={} if trace is None else {"stress_trace": trace})
     sim = Simulation(case)
     D, phi = [], []
     n = int(round(t_end / SAMPLE))
@@ -68,6 +86,7 @@ def one_run(ca: float, nodes: int, tol: float, t_end: float) -> dict:
         D.append(row["p0_D"])
         phi.append(row["p0_phi"])
     return dict(Ca=ca, nodes=nodes, tol=tol, t_end=t_end, sample=SAMPLE,
+                stress_trace=case.solver.stress_trace,
                 far_size=case.mesh.far_size, grading=case.mesh.grading,
                 triangles=int(sim.problem.mesh.n_triangles), steps=int(sim.state.step),
                 rejected=int(sim.rejected), newton=int(sim.newton_iterations),
@@ -84,25 +103,38 @@ def window_mean(run: dict, window: float) -> float:
 
 def measure(args) -> None:
     data = json.loads(RUNS.read_text()) if RUNS.exists() else {"runs": []}
-    have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"]) for r in data["runs"]}
+    default = "constrained"
+    have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"], r.get("stress_trace", default))
+            for r in data["runs"]}
     ref = references()
     for ca in args.ca:
         for nodes in args.nodes:
             for tol in args.tols:
-                key = (ca, nodes, tol, args.t_end)
+                key = (ca, nodes, tol, args.t_end, args.trace or default)
                 if key in have:
                     continue
-                r = one_run(ca, nodes, tol, args.t_end)
+                r = one_run(ca, nodes, tol, args.t_end, args.trace)
                 data["runs"].append(r)
                 RUNS.write_text(json.dumps(data, indent=0) + "\n")
-                err = window_mean(r, 6.7) / ref[ca] - 1
-                print(f"Ca {ca:g} nodes {nodes} tol {tol:g}: D(mean t>{args.t_end - 6.7:g}) "
+                err = window_mean(r, WINDOW) / ref[ca] - 1
+                print(f"Ca {ca:g} nodes {nodes} tol {tol:g} {r['stress_trace']}: D(mean "
+                      f"t>{args.t_end - WINDOW:g}) "
                       f"error {err:+.2e}, {r['steps']} steps, cpu {r['cpu_s']:.1f} s, "
                       f"wall {r['wall_s']:.1f} s", flush=True)
 
 
 #: Window of the steady means (time units): about one period of the lasting oscillation.
 WINDOW = 6.5
+#: The fewest surface nodes the model is fitted on and chooses: at Ca = 0.5, 24 nodes
+#: were both worse (7.6e-3) and dearer (507 steps, 95 CPU s to t = 20 at tol 1e-2) than
+#: 48 (5e-4, 249 steps, 24 CPU s): the tips are refined and remeshed all the time
+#: (docs/data/accuracy_runs_sample01.json).
+NODES_MIN = 32
+#: The loosest time.tol the model chooses, and the runs its steady term is calibrated on:
+#: at tol 1e-2 the lasting oscillation is 2-5x larger than at 1e-3 and the early window
+#: means drift (Ca = 0.05, 32 nodes: the mean stopped at t = 10.5 is 1.6e-3 off the mean
+#: at t = 20, 5x its change at the stop), for 15% fewer steps.
+TOL_MAX = 1e-3
 #: The range the fitted order of the mesh term is kept in.
 P_RANGE = (1.0, 2.0)
 #: The mean-stop tolerances replayed on every trace to calibrate the steady term.
@@ -146,6 +178,8 @@ def fit() -> dict:
                for r in _csv.DictReader(f)}
     points = []
     for r in runs:
+        if r["nodes"] < NODES_MIN or r.get("stress_trace", "constrained") != "constrained":
+            continue          # kept in the runs file, outside the model (see NODES_MIN)
         eD, ePhi = errors(r, ref[r["Ca"]])
         m = int(round(WINDOW / r["sample"]))
         points.append(dict(Ca=r["Ca"], nodes=r["nodes"], tol=r["tol"], t_end=r["t_end"],
@@ -173,20 +207,30 @@ def fit() -> dict:
         return float(np.exp(np.interp(x, np.log(cas), np.array(log_c)
                                       - np.array(p_exp) * np.log(q["nodes"]))))
 
-    # the time term: how far another tolerance moves the means from the run at tol =
-    # 1e-3 on the same mesh, at most c_t (tol + 1e-3) if each has an error c_t tol
+    # the time term, per Ca: how far another tolerance moves the means from the run at
+    # tol = 1e-3 on the same mesh, at most c_t (tol + 1e-3) if each has an error c_t tol
     base = {(q["Ca"], q["nodes"]): q for q in points if q["tol"] == 1e-3}
-    shifts = [max(abs(q["D"] - b["D"]) / b["D"], abs(q["phi"] - b["phi"]) / PHI_SCALE)
-              / (q["tol"] + 1e-3)
-              for q in points if q["tol"] != 1e-3 and (b := base.get((q["Ca"], q["nodes"])))]
-    c_t = float(max([0.0] + shifts))
+    c_t = []
+    for ca in cas:
+        shifts = [max(abs(q["D"] - b["D"]) / b["D"], abs(q["phi"] - b["phi"]) / PHI_SCALE)
+                  / (q["tol"] + 1e-3) for q in points
+                  if q["Ca"] == ca and q["tol"] != 1e-3
+                  and (b := base.get((q["Ca"], q["nodes"])))]
+        c_t.append(float(max([0.0] + shifts)))
+
+    def time_term(q):
+        return float(np.interp(np.log(q["Ca"]), np.log(cas), c_t)) * q["tol"]
+
     for q in points:
-        q["model"] = mesh_term(q) + c_t * q["tol"]
+        q["model"] = mesh_term(q) + time_term(q)
         q["ratio"] = q["error"] / q["model"]
     safety = float(max(1.0, max(q["ratio"] for q in points)))
     # the steady term: error of the stopped window mean against the end's, per steady_tol
     stops = []
     for r in runs:
+        if (r["nodes"] < NODES_MIN or r["tol"] > TOL_MAX
+                or r.get("stress_trace", "constrained") != "constrained"):
+            continue
         for s in STEADY_TOLS:
             hit = replay_stop(r, s)
             stops.append(dict(Ca=r["Ca"], nodes=r["nodes"], tol=r["tol"], steady_tol=s,
@@ -197,19 +241,34 @@ def fit() -> dict:
     # stops that leave a full window after them, so that the end's mean is independent
     done = [q for q in stops if q["stop"] is not None and q["stop"] <= 20 - WINDOW]
     k_s = float(max((q["error"] - q["change"]) / q["range"] for q in done)) if done else 1.0
+    # the range of the means' window at the end of each run: log range = a + b log n +
+    # c log tol by least squares (a typical range: the run measures its own)
+    fitted = [r for r in runs if r["nodes"] >= NODES_MIN
+              and r.get("stress_trace", "constrained") == "constrained"]
+    m = int(round(WINDOW / SAMPLE))
+    rng = np.array([max(np.ptp(r["D"][-m:]) / np.mean(r["D"][-m:]),
+                        np.ptp(r["phi"][-m:]) / PHI_SCALE) for r in fitted])
+    A = np.array([[1.0, np.log(r["nodes"]), np.log(r["tol"])] for r in fitted])
+    (r_log, r_n, r_tol), *_ = np.linalg.lstsq(A, np.log(rng), rcond=None)
+    r_log = float(r_log)
     model = dict(
         command="python -m tools.studies.accuracy_model --fit",
+        range_form="range = exp(r_log) nodes^r_n tol^r_tol (least squares on log range)",
+        r_log=r_log, r_n=float(r_n), r_tol=float(r_tol),
         form=("err = safety * (exp(interp(log Ca, log ca_fit, log_c - p log nodes)) + "
-              "c_t * tol) + change + k_s * range, with change and range those of the "
-              "window means at the stop"),
+              "interp(log Ca, log ca_fit, c_t) * tol) + change + k_s * range, with change "
+              "and range those of the window means at the stop"),
         ca_fit=cas, log_c=log_c, p=p_exp, c_t=c_t, safety=safety, k_s=k_s,
         window=WINDOW, reference="docs/data/ca_sweep_precise.csv",
         points=points, stops=stops)
     MODEL.write_text(json.dumps(model, indent=1) + "\n")
     print("the constants of almansi/config/accuracy.py:")
     print(f"CA_FIT = {tuple(cas)}\nLOG_C = {tuple(round(v, 4) for v in log_c)}\n"
-          f"P_FIT = {tuple(round(v, 4) for v in p_exp)}\nC_T = {float(f'{c_t:.4g}')!r}\n"
-          f"SAFETY = {float(f'{safety:.4g}')!r}\nK_S = {float(f'{k_s:.4g}')!r}")
+          f"P_FIT = {tuple(round(v, 4) for v in p_exp)}\n"
+          f"C_T = {tuple(float(f'{v:.4g}') for v in c_t)}\n"
+          f"SAFETY = {float(f'{safety:.4g}')!r}\nK_S = {float(f'{k_s:.4g}')!r}\n"
+          f"R_LOG = {round(r_log, 4)!r}\nR_N = {round(float(r_n), 4)!r}\n"
+          f"R_TOL = {round(float(r_tol), 4)!r}")
     for q in points:
         print(f"  Ca {q['Ca']:g} n {q['nodes']} tol {q['tol']:g}: error {q['error']:.2e} "
               f"(D {q['error_D']:.2e}, phi {q['error_phi']:.2e}), model {q['model']:.2e}, "
@@ -222,6 +281,24 @@ def fit() -> dict:
     return model
 
 
+def reuse(path: pathlib.Path, args) -> None:
+    """Add the runs of an earlier runs file (same Ca, nodes, tol, t_end) that this one
+    lacks, their traces taken at every output time (every k-th sample), marked with the
+    file they came from: for runs whose step the finer sampling did not cap."""
+    data = json.loads(RUNS.read_text()) if RUNS.exists() else {"runs": []}
+    have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"]) for r in data["runs"]}
+    for r in json.loads(path.read_text())["runs"]:
+        key = (r["Ca"], r["nodes"], r["tol"], r["t_end"])
+        if (r["Ca"] in args.ca and r["nodes"] in args.nodes and r["tol"] in args.tols
+                and r["t_end"] == args.t_end and key not in have):
+            k = int(round(SAMPLE / r["sample"]))
+            r = dict(r, D=r["D"][k - 1::k], phi=r["phi"][k - 1::k], sample=SAMPLE,
+                     reused_from=f"{path.name} (sampled every {r['sample']:g})")
+            data["runs"].append(r)
+            print(f"reused Ca {r['Ca']:g} nodes {r['nodes']} tol {r['tol']:g} from {path.name}")
+    RUNS.write_text(json.dumps(data, indent=0) + "\n")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--measure", action="store_true")
@@ -230,7 +307,14 @@ def main(argv=None) -> None:
     ap.add_argument("--nodes", type=int, nargs="+", default=[32, 48, 64, 100])
     ap.add_argument("--tols", type=float, nargs="+", default=[1e-3])
     ap.add_argument("--t-end", type=float, default=20.0)
+    ap.add_argument("--trace", choices=["constrained", "transported"], default=None,
+                    help="solver.stress_trace of the runs (default: almansi's; only "
+                         "default-trace runs are fitted)")
+    ap.add_argument("--reuse", type=pathlib.Path, default=None,
+                    help="add these points from an earlier runs file instead of running them")
     args = ap.parse_args(argv)
+    if args.reuse is not None:
+        reuse(args.reuse, args)
     if args.measure:
         measure(args)
     if args.fit:

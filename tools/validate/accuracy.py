@@ -50,6 +50,7 @@ def one_point(ca: float, accuracy: float, ref: dict) -> dict:
     w0, c0 = time.perf_counter(), time.process_time()
     with tempfile.TemporaryDirectory() as tmp:
         s = almansi.run(case, out=pathlib.Path(tmp) / "run", quiet=True)
+        ts = almansi.read_run(pathlib.Path(tmp) / "run").timeseries
     wall, cpu = time.perf_counter() - w0, time.process_time() - c0
     a, p = s["accuracy"], s["accuracy"]["particles"][0]
     err_D = abs(p["D"] / ref["D"] - 1)
@@ -61,11 +62,15 @@ def one_point(ca: float, accuracy: float, ref: dict) -> dict:
                 steady_stop=a["steady_stop"], D=p["D"], phi=p["phi"], D_ref=ref["D"],
                 phi_ref=ref["phi"], error_D=err_D, error_phi=err_phi, error=err,
                 estimated=a["estimated"], a_priori=p["a_priori"]["total"],
-                uncertainty=p["uncertainty"], within_request=err <= accuracy,
+                uncertainty=p["uncertainty"], change=p["change"], range=p["range"],
+                within_request=err <= accuracy,
                 within_estimate=a["estimated"] is not None and err <= a["estimated"],
                 steps=s["steps"], rejected=s["rejected_steps"],
                 triangles=s["mesh"]["triangles"], cpu_s=cpu, wall_s=wall,
-                run_wall_s=s["wall_seconds"])
+                run_wall_s=s["wall_seconds"],
+                series={"time": [float(x) for x in ts["time"]],
+                        "D": [round(float(x), 8) for x in ts["p0_D"]],
+                        "phi": [round(float(x), 5) for x in ts["p0_phi"]]})
 
 
 def table(rows: list[dict]) -> str:
