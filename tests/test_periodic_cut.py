@@ -216,7 +216,9 @@ def test_a_remesh_keeps_a_clear_winding_cut_and_replaces_a_blocked_one():
     case = suspension(5, 4.0, 5, nodes=24)
     mesh = case_mesh(case)
     base = [np.pi * p.diameter / 24 for p in case.particles]
-    plan = plan_remesh(mesh, base_spacing=base, gap_elements=4.0, cut_clearance=0.5,
+    # kept while it keeps the asked clearance (a remesh asks for half a diameter, and so
+    # places a fresh winding cut in the current gaps)
+    plan = plan_remesh(mesh, base_spacing=base, gap_elements=4.0, cut_clearance=0.05,
                        max_turn=0.0, resample=False)
     assert plan.cut is mesh.cut and plan.reason == ""
     # every particle moved by a third of a diameter along x (their gaps kept): the old cut

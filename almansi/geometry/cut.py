@@ -23,7 +23,9 @@ from every surface).  Dynamic programming over the rows finds the path from row 
 the last row, one column per row, moving at most :data:`STEP_CELLS` columns per row
 (|dx/dy| <= s), through free points only, that minimizes
 
-    sum over segments of  length * (1 + MU * (w_a + w_b) / 2),   w = (clearance / d)^2,
+    sum over segments of  length * (1 + MU * (w_a + w_b) / 2),   w = (R / d)^2,
+
+(R = :data:`COMFORT` clearances)
 
 its length, lengthened where it passes close to a surface, so that the path is short and
 straight where there is room and keeps to the middle of narrow gaps.  The path is then
@@ -47,6 +49,8 @@ ROWS_PER_CLEARANCE = 4
 STEP_CELLS = 2
 #: weight of the closeness penalty in the path cost (module docstring)
 MU = 1.0
+#: the closeness penalty is 1 at this many clearances from a surface (module docstring)
+COMFORT = 4.0
 #: clearance of a winding cut, in surface node spacings (the smallest base spacing)
 CLEARANCE_SPACINGS = 1.0
 #: a winding cut is kept at a remesh while its clearance is at least this fraction of
@@ -254,7 +258,7 @@ def winding_cut(polygons, L: float, H: float, clearance: float, *, x_ref: float 
     D = field(grid).reshape(M + 1, nx)
     half = 0.5 * np.hypot(dy, STEP_CELLS * dx)
     free = D >= clearance + half
-    w = np.where(free, (clearance / np.maximum(D, clearance)) ** 2, np.inf)
+    w = np.where(free, (COMFORT * clearance / np.maximum(D, clearance)) ** 2, np.inf)
     cost = np.where(free[0], 0.0, np.inf)
     back = np.zeros((M + 1, nx), dtype=np.int64)
     steps = range(-STEP_CELLS, STEP_CELLS + 1)
@@ -338,9 +342,8 @@ def place_cut(polygons, L: float, H: float, *, x0: float = 0.0, cut=None,
               keep_if: float = 0.0, clearance: float):
     """Where the periodic cut goes: ``(x0, cut)``, ``cut`` None for the straight cut.
 
-    * The current straight cut x0 stays when its clearance is at least ``keep_if``; a
-      current polyline ``cut`` stays when it keeps :data:`KEEP_FRACTION` of
-      ``clearance``.
+    * The current cut stays when its clearance is at least ``keep_if`` (and, for a
+      polyline, :data:`KEEP_FRACTION` of ``clearance``).
     * Else the straight cut in the middle of the widest x-interval free of particles
       (:func:`~almansi.geometry.gaps.choose_cut`), if its clearance is at least
       ``clearance``.
@@ -360,7 +363,7 @@ def place_cut(polygons, L: float, H: float, *, x0: float = 0.0, cut=None,
         if (cut_clearance(polygons, x0, L) >= max(keep_if, 1e-300)
                 and not crosses(polygons, x0, L)):
             return float(x0), None
-    elif clearance_of(polygons, L, H, cut=cut) >= KEEP_FRACTION * clearance:
+    elif clearance_of(polygons, L, H, cut=cut) >= max(keep_if, KEEP_FRACTION * clearance):
         return float(x0), cut
     try:
         straight = choose_cut(polygons, L, x0, keep_if=np.inf)
@@ -368,10 +371,11 @@ def place_cut(polygons, L: float, H: float, *, x0: float = 0.0, cut=None,
         straight = None
     if straight is not None and cut_clearance(polygons, straight, L) >= clearance:
         return straight, None
-    ref = x0 if straight is None else straight
+    ref = float(np.mod(x0 if straight is None else straight, L))
     for c in (clearance, 0.5 * clearance):
         poly = winding_cut(polygons, L, H, c, x_ref=ref)
         if poly is not None:
+            poly[:, 0] -= np.floor(poly[0, 0] / L) * L          # starts in [0, L)
             return float(poly[0, 0]), poly
     if straight is not None:
         return straight, None

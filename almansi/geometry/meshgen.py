@@ -38,6 +38,9 @@ from almansi.geometry.resample import resample_polygon, spacing_needs_resample
 MIN_ANGLE = 28.0
 #: Refinement passes that try to bring every triangle within its size bound.
 MAX_SIZE_PASSES = 8
+#: Side edges of a winding periodic cut are at most this times their distance to the
+#: nearest particle surface (:func:`_side_nodes`).
+SIDE_GAP = 1.0
 #: The first periodic cut is moved off x = 0 when a particle comes closer to it than
 #: this many (smallest) diameters.
 CUT_CLEARANCE_AT_START = 0.05
@@ -100,10 +103,16 @@ def _graded_nodes(a: float, b: float, hfun, n_sample: int = 4001) -> np.ndarray:
     return np.interp(np.linspace(0, cum[-1], n + 1), cum, s)
 
 
-def _side_nodes(cut, L: float, H: float, hfun, hw: float, far_size: float) -> np.ndarray:
+def _side_nodes(cut, L: float, H: float, hfun, hw: float, far_size: float,
+                polygons=()) -> np.ndarray:
     """Nodes ``(n, 2)`` of the left side along the polyline ``cut``, bottom to top: its
     vertices and nodes graded along its arc length by the size at the side and at its
-    image, none closer to a vertex than half the size there."""
+    image, and at most :data:`SIDE_GAP` times the distance to the nearest particle
+    surface (a side edge longer than that would leave a surface node inside its
+    diametral circle, where the mesher, which may not split it, makes thin triangles);
+    each piece is graded on its own, so that its ends are nodes and no edge along it
+    is much longer than the size there."""
+    near = cutlib.SignedDistance(polygons, L) if len(polygons) else None
     seg = np.linalg.norm(np.diff(cut, axis=0), axis=1)
     sv = np.concatenate([[0.0], np.cumsum(seg)])                  # arc length of vertices
 
@@ -113,19 +122,17 @@ def _side_nodes(cut, L: float, H: float, hfun, hw: float, far_size: float) -> np
     def h(s):
         p = at(s)
         y = p[:, 1]
-        return np.minimum(np.minimum(hfun(p), hfun(p + np.array([L, 0.0]))),
-                          np.where(np.minimum(y, H - y) < hw, hw, far_size))
-    sg = _graded_nodes(0.0, float(sv[-1]), h)[1:-1]
-    if sg.size and sv.size > 2:
-        near = np.abs(sg[:, None] - sv[None, 1:-1]) < 0.5 * h(sv[1:-1])[None, :]
-        sg = sg[~near.any(1)]
-    s_all = np.concatenate([sg, sv])
-    is_vertex = np.concatenate([np.full(sg.size, -1), np.arange(sv.size)])
-    order = np.argsort(s_all, kind="stable")
-    nodes = at(s_all[order])
-    v = is_vertex[order]
-    nodes[v >= 0] = cut[v[v >= 0]]
-    return nodes
+        out = np.minimum(np.minimum(hfun(p), hfun(p + np.array([L, 0.0]))),
+                         np.where(np.minimum(y, H - y) < hw, hw, far_size))
+        if near is not None:
+            out = np.minimum(out, np.maximum(SIDE_GAP * near(p), 1e-3 * far_size))
+        return out
+    out = [cut[:1]]
+    for k in range(cut.shape[0] - 1):                 # each piece graded on its own
+        s = _graded_nodes(float(sv[k]), float(sv[k + 1]), h)
+        piece = at(s[1:-1])
+        out += [piece, cut[k + 1:k + 2]]
+    return np.vstack(out)
 
 
 def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: float,
@@ -190,7 +197,8 @@ def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: flo
         xh = float(cut[-1, 0])
         xb = _graded_nodes(x0, x0 + L, hx_b)
         xt = _graded_nodes(xh, xh + L, hx_t)
-        side = _side_nodes(cut, L, H, hfun, hw, far_size)             # bottom to top
+        side = _side_nodes(cut, L, H, hfun, hw, far_size,              # bottom to top
+                           [sh.points for sh in shapes])
         outer = np.vstack([
             np.stack([xb, np.zeros_like(xb)], 1)[:-1],               # bottom, left to right
             (side + np.array([L, 0.0]))[:-1],                        # right, upwards
