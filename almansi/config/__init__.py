@@ -12,8 +12,8 @@ from almansi.config.schema import (CA_MAX, CASE_FILE, MOVED_KEYS, NEWTON_TOL_FRA
                                    NEWTON_TOL_MAX, SECTION_ORDER, SECTIONS,
                                    SURFACE_NODES_MAX, SURFACE_TURN_CIRCLE, Case, ChannelConfig,
                                    ExperimentalConfig, FlowConfig, MachineConfig, MeshConfig,
-                                   OutputConfig, ParticleConfig, SolverConfig, TimeConfig,
-                                   check_case, periodic_distance)
+                                   OutputConfig, ParticleConfig, SolverConfig, TimeConfig)
+from almansi.config.checks import check_case, periodic_distance
 from almansi.config.toml_io import (apply_overrides, case_from_dict, case_notes, case_to_toml,
                                     input_file, load_case, override_case, read_toml, tomllib,
                                     toml_value)

@@ -324,17 +324,18 @@ def extrapolation(case) -> list[str]:
     return why
 
 
-def accuracy_summary(case, times, D, phi, stopped_steady: bool) -> dict:
+def accuracy_summary(case, stats, stopped_steady: bool) -> dict:
     """The ``accuracy`` object of summary.json.
 
     Parameters
     ----------
     case : Case
         With ``run.accuracy`` set.
-    times : (m,) array
-        Output times of the run after any refined start-up.
-    D, phi : (m, n) arrays
-        D and phi of each particle at those times.
+    stats : dict or None
+        The window statistics of the run's D and phi at its end
+        (:func:`almansi.simulation.steady.mean_change`: ``D``, ``phi``, ``change``,
+        ``range``, one value per particle), or None when the run is too short for them
+        (less than 1.5 windows of output).
     stopped_steady : bool
         Whether the run ended at its steady stop.
 
@@ -347,13 +348,9 @@ def accuracy_summary(case, times, D, phi, stopped_steady: bool) -> dict:
         whether it is extrapolated here) and ``steady`` (per particle: the window means
         of D and phi with their estimated uncertainty).
     """
-    from almansi.simulation.steady import mean_change
     a = case.run.accuracy
-    times = np.asarray(times, float)
     window = case.time.steady_window
     particles, worst = [], 0.0
-    enough = times.size >= 3 and times[-1] - times[0] >= 1.5 * window - 1e-9
-    stats = (mean_change(times, D, phi, window) if enough else None)
     for i in range(len(case.particles)):
         ca = case.particle_ca(i)
         prior = a_priori(case.mesh.surface_nodes, case.time.tol, ca)

@@ -24,8 +24,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
+from almansi.config.checks import check_case
 from almansi.config.schema import (CASE_FILE, MOVED_KEYS, SECTION_ORDER, SECTIONS, Case,
-                                   ParticleConfig, check_case)
+                                   ParticleConfig)
 from almansi.config.accuracy import apply_accuracy, chosen_note, keys_set, unset_chosen
 from almansi.config.suspension import expand_suspension, replace_placement, suspension_notes
 from almansi.config.values import convert_value, describe_value, unknown_message

@@ -118,8 +118,10 @@ def run_accuracy(case, timeseries: dict, message: str) -> dict:
     n = len(case.particles)
     D = np.array([np.asarray(timeseries[f"p{k}_D"], float)[keep] for k in range(n)]).T
     phi = np.array([np.asarray(timeseries[f"p{k}_phi"], float)[keep] for k in range(n)]).T
-    return accuracy_summary(case, t[keep], D.reshape(-1, n), phi.reshape(-1, n),
-                            stopped_steady=message.startswith(STEADY_MESSAGE))
+    times, window = t[keep], case.time.steady_window
+    enough = times.size >= 3 and times[-1] - times[0] >= 1.5 * window - 1e-9
+    stats = mean_change(times, D.reshape(-1, n), phi.reshape(-1, n), window) if enough else None
+    return accuracy_summary(case, stats, stopped_steady=message.startswith(STEADY_MESSAGE))
 
 
 #: How the message of a run that ended at its steady stop begins.
