@@ -52,3 +52,9 @@ class NewtonFailure(RuntimeError):
 
 class StepRejected(RuntimeError):
     """The step could not be taken at this size (state unchanged)."""
+
+
+class MeshError(ValueError):
+    """A geometry that cannot be meshed as asked (a particle across a wall or the
+    periodic cut, no room for any periodic cut); at a remesh it stops the run as a
+    :class:`SolverFailure`."""

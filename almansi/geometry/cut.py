@@ -40,6 +40,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from almansi.errors import MeshError
+
 #: largest |dx/dy| of a winding cut (45 degrees from the vertical: the elements along
 #: it and at its corners with the walls keep angles well above the mesher's bound)
 MAX_SLOPE = 1.0
@@ -355,7 +357,6 @@ def place_cut(polygons, L: float, H: float, *, x0: float = 0.0, cut=None,
     MeshError : no straight cut and no winding cut crosses no particle.
     """
     from almansi.geometry.gaps import choose_cut, cut_clearance
-    from almansi.geometry.meshgen import MeshError
     polygons = [np.asarray(P, dtype=np.float64) for P in polygons]
     if not polygons:
         return float(x0), cut

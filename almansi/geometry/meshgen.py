@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 import triangle as tr
 
+from almansi.errors import MeshError  # noqa: F401 (almansi.geometry.meshgen.MeshError)
 from almansi.geometry import cut as cutlib
 from almansi.geometry.gaps import SurfaceDistance, gap_size, surface_targets
 from almansi.geometry.mesh import Mesh, build_mesh, signed_areas
@@ -44,10 +45,6 @@ SIDE_GAP = 1.0
 #: The first periodic cut is moved off x = 0 when a particle comes closer to it than
 #: this many (smallest) diameters.
 CUT_CLEARANCE_AT_START = 0.05
-
-
-class MeshError(ValueError):
-    """A geometry that cannot be meshed as asked."""
 
 
 @dataclass(frozen=True)

@@ -37,7 +37,6 @@ import pathlib
 import signal
 import threading
 import time as _time
-from collections import deque
 
 import numpy as np
 
@@ -54,7 +53,8 @@ from almansi.simulation.callbacks import (Callback, EveryAttempt, Moment, Output
 from almansi.simulation.engine import Simulation, log
 from almansi.simulation.progress import Notice, Progress
 from almansi.simulation.setup import output_events
-from almansi.simulation.steady import STEADY_MESSAGE, run_accuracy, steady_watch
+from almansi.simulation.steady import (STEADY_MESSAGE, SteadyWatch,  # noqa: F401 (re-exported)
+                                      run_accuracy, steady_watch)
 from almansi.simulation.transfer import continued_simulation, read_source, source_path
 
 
@@ -67,42 +67,6 @@ class RunBook:
     max_area_err: float = 0.0     # largest |area error| of any particle at an output time
     events_done: int = 0          # events (output times, wall stop) completed
     wall_seconds: float = 0.0     # wall-clock time used so far (over all continuations)
-
-
-class SteadyWatch:
-    """Decides when a run has reached its steady state: every particle's D and
-    inclination phi vary by at most ``tol`` (relative; phi relative to 90 degrees) over
-    the last ``window`` time units of output rows (0: never)."""
-
-    def __init__(self, n_particles: int, tol: float, window: float):
-        self.n, self.tol, self.window = n_particles, tol, window
-        self.rows: deque = deque()
-        self.t_first = None
-
-    def reset(self) -> None:
-        """Forget the rows seen so far (the window starts again at the next one)."""
-        self.rows.clear()
-        self.t_first = None
-
-    def update(self, row: dict) -> bool:
-        if self.tol <= 0 or self.n == 0:
-            return False
-        t = row["time"]
-        if self.t_first is None:
-            self.t_first = t
-        self.rows.append((t, [row[f"p{k}_D"] for k in range(self.n)],
-                          [row[f"p{k}_phi"] for k in range(self.n)]))
-        while self.rows and self.rows[0][0] < t - self.window - 1e-9:
-            self.rows.popleft()
-        if t - self.t_first < self.window or len(self.rows) < 3:
-            return False
-        D = np.array([r[1] for r in self.rows])                    # (n_rows, n)
-        phi = np.array([r[2] for r in self.rows])
-        if not (np.isfinite(D).all() and np.isfinite(phi).all()):
-            return False
-        dD = np.ptp(D, axis=0) / np.maximum(np.abs(D).mean(axis=0), 1e-12)
-        dphi = np.ptp(phi, axis=0) / 90.0
-        return bool(max(dD.max(), dphi.max()) <= self.tol)
 
 
 class _RunLog:

@@ -5,7 +5,7 @@ Steady tank-treading keeps a lasting oscillation of D and phi at about half the
 revolution period of the material (about 6.5 time units at H/d = 8 for Ca = 0.02-0.5),
 0.15-0.6% of D in range at 64 surface nodes (docs/notes/2026-12-16-memory-error.md).  A
 steady value is then the mean over a window that spans that period, not the value at the
-end, and the ``range`` stop (:class:`almansi.simulation.loop.SteadyWatch`) may never fire
+end, and the ``range`` stop (:class:`SteadyWatch`) may never fire
 on a coarse mesh.  With ``time.steady_measure = "mean"`` the run stops once the window
 means of every D and phi have changed by at most ``time.steady_tol`` (relative) over the
 last half window (:class:`MeanSteadyWatch`).
@@ -62,11 +62,47 @@ def mean_change(t, D, phi, window: float):
     return {"D": Dm, "phi": Pm, "change": change, "range": rng}
 
 
+class SteadyWatch:
+    """Decides when a run has reached its steady state: every particle's D and
+    inclination phi vary by at most ``tol`` (relative; phi relative to 90 degrees) over
+    the last ``window`` time units of output rows (0: never)."""
+
+    def __init__(self, n_particles: int, tol: float, window: float):
+        self.n, self.tol, self.window = n_particles, tol, window
+        self.rows: deque = deque()
+        self.t_first = None
+
+    def reset(self) -> None:
+        """Forget the rows seen so far (the window starts again at the next one)."""
+        self.rows.clear()
+        self.t_first = None
+
+    def update(self, row: dict) -> bool:
+        if self.tol <= 0 or self.n == 0:
+            return False
+        t = row["time"]
+        if self.t_first is None:
+            self.t_first = t
+        self.rows.append((t, [row[f"p{k}_D"] for k in range(self.n)],
+                          [row[f"p{k}_phi"] for k in range(self.n)]))
+        while self.rows and self.rows[0][0] < t - self.window - 1e-9:
+            self.rows.popleft()
+        if t - self.t_first < self.window or len(self.rows) < 3:
+            return False
+        D = np.array([r[1] for r in self.rows])                    # (n_rows, n)
+        phi = np.array([r[2] for r in self.rows])
+        if not (np.isfinite(D).all() and np.isfinite(phi).all()):
+            return False
+        dD = np.ptp(D, axis=0) / np.maximum(np.abs(D).mean(axis=0), 1e-12)
+        dphi = np.ptp(phi, axis=0) / 90.0
+        return bool(max(dD.max(), dphi.max()) <= self.tol)
+
+
 class MeanSteadyWatch:
     """Decides when a run has reached its steady state in the mean: the means over the
     last ``window`` of every particle's D and phi have changed by at most ``tol``
     (relative) since half a window before (0: never).  Same interface as
-    :class:`almansi.simulation.loop.SteadyWatch`."""
+    :class:`SteadyWatch`."""
 
     def __init__(self, n_particles: int, tol: float, window: float):
         self.n, self.tol, self.window = n_particles, tol, window
@@ -100,8 +136,7 @@ class MeanSteadyWatch:
 
 def steady_watch(case):
     """The steady stop of ``case``: :class:`MeanSteadyWatch` for ``time.steady_measure =
-    "mean"``, else the range rule of :class:`almansi.simulation.loop.SteadyWatch`."""
-    from almansi.simulation.loop import SteadyWatch
+    "mean"``, else the range rule of :class:`SteadyWatch`."""
     cls = MeanSteadyWatch if case.time.steady_measure == "mean" else SteadyWatch
     return cls(len(case.particles), case.time.steady_tol, case.time.steady_window)
 
