@@ -199,3 +199,37 @@ def test_a_particle_across_x0_starts_whole_in_a_shifted_channel():
     assert np.mod(c[0], 8.0) == pytest.approx(0.1, abs=1e-9)
     with pytest.raises(MeshError, match="periodic cut"):
         builders.channel_mesh(8.0, 4.0, [ParticleShape(P)], x0=P[:, 0].mean())
+
+
+def test_far_surfaces_are_skipped_without_changing_a_size():
+    """The mesh size function and the gap bound skip the surface images whose bounding
+    box is too far to matter: the sizes are those of measuring every image, to the bit."""
+    from almansi.geometry.meshgen import _size_function
+
+    rng = np.random.default_rng(3)
+    L, H = 6.0, 3.0
+    centers = [(0.4, 1.0), (1.7, 2.1), (3.0, 0.8), (4.4, 1.9), (5.6, 1.1)]
+    shapes = [ParticleShape(circle(c, 0.45, 40)) for c in centers]
+    polys = [s.points for s in shapes]
+    pts = np.column_stack([rng.uniform(-0.5, L + 0.5, 4000), rng.uniform(0.01, H - 0.01, 4000)])
+    h_gap = gap_size(polys, L, H, 3.0)
+    full = h_gap(pts)
+    bound = np.full(pts.shape[0], 0.2)
+    skipped = h_gap(pts, bound=bound)
+    below = full < bound
+    assert 0.02 < below.mean() < 0.9
+    assert np.array_equal(skipped[below], full[below])
+    assert np.all(skipped[~below] >= bound[~below])
+    # the size function against the same sum over every image, written out
+    h_far, grading = 0.5, 0.25
+    hfun = _size_function(shapes, h_far, grading, L, H, 3.0)
+    dist = SurfaceDistance(polys, L)
+    ref = np.full(pts.shape[0], h_far)
+    for k, P in enumerate(polys):
+        seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
+        local = 0.5 * (seg + np.roll(seg, 1))
+        for s in SurfaceDistance.SHIFTS:
+            d, i = dist.nearest(pts, k, s)
+            ref = np.minimum(ref, local[i] + grading * d)
+    ref = np.minimum(ref, np.maximum(full, 1e-6 * h_far))
+    assert np.array_equal(hfun(pts), ref)

@@ -90,6 +90,21 @@ class SurfaceDistance:
         self.polygons = [np.asarray(P, dtype=np.float64) for P in polygons]
         self.L = float(L)
         self._trees = [cKDTree(P) for P in self.polygons]
+        # bounding box of every surface image j (see :meth:`image`): (3 n_particles, 2)
+        lo = [P.min(axis=0) for P in self.polygons]
+        hi = [P.max(axis=0) for P in self.polygons]
+        shift = [np.array([s * self.L, 0.0]) for s in self.SHIFTS]
+        self._lo = np.array([lo[k] + sh for k in range(len(lo)) for sh in shift]).reshape(-1, 2)
+        self._hi = np.array([hi[k] + sh for k in range(len(hi)) for sh in shift]).reshape(-1, 2)
+
+    def box_distances(self, points: np.ndarray) -> np.ndarray:
+        """Lower bounds ``(m, 3 n_particles)`` of the distances from ``points (m, 2)`` to
+        every surface image: the distances to their bounding boxes, shrunk by a relative
+        1e-9 so that round-off never lifts one above the distance :meth:`nearest`
+        computes.  Used to skip the images too far away to matter."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
+        gap = np.maximum(np.maximum(self._lo[None] - p, p - self._hi[None]), 0.0)
+        return np.hypot(gap[..., 0], gap[..., 1]) * (1.0 - 1e-9)
 
     @property
     def n_images(self) -> int:
@@ -138,12 +153,29 @@ def gap_size(polygons, L: float, H: float, n_across: float):
     """The size bound ``h_gap(points (m, 2)) -> (m,)`` that puts ``n_across`` elements
     across every gap (module docstring)."""
     if not len(polygons) or n_across <= 0:
-        return lambda p: np.full(np.asarray(p).reshape(-1, 2).shape[0], np.inf)
+        return lambda p, bound=None, boxes=None: np.full(np.asarray(p).reshape(-1, 2).shape[0],
+                                                         np.inf)
     dist = SurfaceDistance(polygons, L)
 
-    def h(points):
+    def h(points, bound=None, boxes=None):
+        """``bound (m,)``, optional: the value is needed only where it is below it; it is
+        then exact there and at least ``bound`` elsewhere (the surfaces whose bounding
+        box is too far from a point to bring its gap below ``bound`` are not measured).
+        ``boxes``: :meth:`SurfaceDistance.box_distances` of the points, if at hand."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        d = np.sort(dist.all(pts), axis=1)
+        if bound is None:
+            d = np.sort(dist.all(pts), axis=1)
+        else:
+            # a gap below bound has its nearest surface within n_across * bound, and its
+            # second one too, or else the wall term is the smaller
+            reach = n_across * np.asarray(bound, dtype=np.float64) * (1.0 + 1e-9)
+            B = dist.box_distances(pts) if boxes is None else boxes
+            d = np.full((pts.shape[0], dist.n_images), np.inf)
+            for j in range(dist.n_images):
+                sel = np.flatnonzero(B[:, j] < reach)
+                if sel.size:
+                    d[sel, j] = dist.to_polygon(pts[sel], *dist.image(j))
+            d = np.sort(d, axis=1)
         width = np.minimum(d[:, 0] + d[:, 1], d[:, 0] + wall_distance(pts, H))
         return width / n_across
     return h

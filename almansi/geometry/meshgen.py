@@ -78,16 +78,24 @@ def _size_function(shapes, h_far, grading, L, H, gap_elements):
         local.append(0.5 * (seg + np.roll(seg, 1)))              # (n_k,) at the vertices
     h_gap = gap_size(polys, L, H, gap_elements)
 
+    least = [float(s.min()) for s in local]
+
     def h(p):
         p = np.asarray(p, dtype=np.float64).reshape(-1, 2)
         out = np.full(p.shape[0], h_far)
-        for k in range(len(polys)):
-            for s in SurfaceDistance.SHIFTS:
-                d, i = dist.nearest(p, k, s)
-                out = np.minimum(out, local[k][i] + grading * d)
-        if polys:
-            out = np.minimum(out, np.maximum(h_gap(p), 1e-6 * h_far))
-        return out
+        if not polys:
+            return out
+        # a surface image whose bounding box is so far from a point that even its finest
+        # spacing, graded over that distance, is no smaller than the size found so far
+        # cannot lower it: it is not measured (the sizes are the same to the bit)
+        B = dist.box_distances(p)                                  # (m, 3 n_particles)
+        for j in range(dist.n_images):
+            k, s = dist.image(j)
+            sel = np.flatnonzero(least[k] + grading * B[:, j] < out)
+            if sel.size:
+                d, i = dist.nearest(p[sel], k, s)
+                out[sel] = np.minimum(out[sel], local[k][i] + grading * d)
+        return np.minimum(out, np.maximum(h_gap(p, bound=out, boxes=B), 1e-6 * h_far))
     return h
 
 
