@@ -142,11 +142,11 @@ def write_sweep(folder, cas, extra="continuation = true", t_end=0.03, params=Non
     return folder / "sweep.toml"
 
 
-def test_points_are_chained_from_the_median_out(tmp_path):
+def test_points_are_chained_up_from_the_smallest_value(tmp_path):
     s = load_sweep(write_sweep(tmp_path / "a", "[0.3, 0.1, 0.2, 0.05, 0.4]"))
     ca = [p.case.flow.Ca for p in s.points]
     links = {ca[i]: (None if j is None else ca[j]) for i, j in enumerate(s.sources)}
-    assert links == {0.2: None, 0.3: 0.2, 0.4: 0.3, 0.1: 0.2, 0.05: 0.1}
+    assert links == {0.05: None, 0.1: 0.05, 0.2: 0.1, 0.3: 0.2, 0.4: 0.3}
     # off by default; single-valued keys beside the swept one are fine
     assert load_sweep(write_sweep(tmp_path / "b", "[0.1, 0.2]", extra="")).sources == ()
     s = load_sweep(write_sweep(tmp_path / "c", "[0.1, 0.2]", params={"time.tol": "[1e-4]"}))
@@ -179,19 +179,22 @@ def test_a_point_starts_from_the_nearest_completed_point_of_its_chain(tmp_path):
     plan = _Plan(s, list(s.points), {})
     start = lambda released: {p.case.flow.Ca: c.start.from_run for p, c in released}
     by_ca = {p.case.flow.Ca: p for p in s.points}
-    assert start(plan.release()) == {0.2: None}
-    assert start(plan.finish(by_ca[0.2], {"status": "completed"})) == {
-        0.1: str(by_ca[0.2].path), 0.3: str(by_ca[0.2].path)}
-    assert start(plan.finish(by_ca[0.3], {"status": "failed"})) == {0.4: str(by_ca[0.2].path)}
+    assert start(plan.release()) == {0.05: None}
+    assert start(plan.finish(by_ca[0.05], {"status": "completed"})) == {
+        0.1: str(by_ca[0.05].path)}
     assert start(plan.finish(by_ca[0.1], {"status": "completed"})) == {
-        0.05: str(by_ca[0.1].path)}
-    # a root that failed: its chains start from rest
+        0.2: str(by_ca[0.1].path)}
+    assert start(plan.finish(by_ca[0.2], {"status": "failed"})) == {0.3: str(by_ca[0.1].path)}
+    assert start(plan.finish(by_ca[0.3], {"status": "completed"})) == {
+        0.4: str(by_ca[0.3].path)}
+    assert plan.finish(by_ca[0.4], {"status": "completed"}) == [] and not plan.waiting
+    # a first point that failed: the next starts from rest
     plan = _Plan(s, list(s.points), {})
     plan.release()
-    assert start(plan.finish(by_ca[0.2], {"status": "error"})) == {0.1: None, 0.3: None}
+    assert start(plan.finish(by_ca[0.05], {"status": "error"})) == {0.1: None}
     # a point completed earlier is a source at once
     plan = _Plan(s, [p for p in s.points if p.case.flow.Ca != 0.2], {2: {}})
-    assert start(plan.release()) == {0.1: str(by_ca[0.2].path), 0.3: str(by_ca[0.2].path)}
+    assert start(plan.release()) == {0.05: None, 0.3: str(by_ca[0.2].path)}
 
 
 def stop_at(t_stop):
@@ -202,14 +205,15 @@ def stop_at(t_stop):
 
 
 def test_a_continued_sweep_runs_resumes_and_skips(tmp_path, capsys):
-    """Serial: every point but the median starts from its neighbour's state (recorded in
+    """Serial: every point but the first starts from its neighbour's state (recorded in
     its case.resolved.toml and reported); an interrupted continued point resumes from its
     checkpoint to the same results as an uninterrupted sweep; a rerun skips them all."""
     ref = load_sweep(write_sweep(tmp_path / "ref", "[0.1, 0.2, 0.3]"))
     rows = run_sweep(ref, serial=True)
     assert [r["status"] for r in rows] == ["completed"] * 3
     err = capsys.readouterr().err
-    assert err.count("continued from flow.Ca=0.2") == 2
+    assert "flow.Ca=0.2: completed (continued from flow.Ca=0.1" in err
+    assert "flow.Ca=0.3: completed (continued from flow.Ca=0.2" in err
     for p, src in zip(ref.points, ref.sources):
         resolved = load_case(p.path / "case.resolved.toml")
         want = None if src is None else str(ref.points[src].path)
@@ -217,18 +221,19 @@ def test_a_continued_sweep_runs_resumes_and_skips(tmp_path, capsys):
     summaries = [json.loads((p.path / "summary.json").read_text()) for p in ref.points]
     assert all(s["final_time"] == pytest.approx(0.03) for s in summaries)
 
-    # the same sweep elsewhere: its root completed, the Ca = 0.3 point interrupted at
-    # t = 0.02 after it started from the root
+    # the same sweep elsewhere: its first point completed, the Ca = 0.2 point
+    # interrupted at t = 0.02 after it started from the first
     s = load_sweep(write_sweep(tmp_path / "s", "[0.1, 0.2, 0.3]"))
-    root, top = s.points[1], s.points[2]
-    run(root.case, RunDirectory.create(root.path), quiet=True)
-    top_case = dataclasses.replace(top.case, start=StartConfig(from_run=str(root.path)))
+    first, mid = s.points[0], s.points[1]
+    run(first.case, RunDirectory.create(first.path), quiet=True)
+    mid_case = dataclasses.replace(mid.case, start=StartConfig(from_run=str(first.path)))
     with pytest.raises(KeyboardInterrupt):
-        run(top_case, RunDirectory.create(top.path), quiet=True, callbacks=stop_at(0.02))
+        run(mid_case, RunDirectory.create(mid.path), quiet=True, callbacks=stop_at(0.02))
     rows = run_sweep(s, serial=True)
     err = capsys.readouterr().err
-    assert "flow.Ca=0.2: skipped (completed earlier)" in err
-    assert "flow.Ca=0.3: completed (resumed from its checkpoint" in err
+    assert "flow.Ca=0.1: skipped (completed earlier)" in err
+    assert "flow.Ca=0.2: completed (resumed from its checkpoint" in err
+    assert "flow.Ca=0.3: completed (continued from flow.Ca=0.2" in err
     assert [r["status"] for r in rows] == ["completed"] * 3
     for p, q in zip(s.points, ref.points):
         a = np.loadtxt(p.path / "timeseries.csv", delimiter=",", skiprows=1)
@@ -251,7 +256,7 @@ def test_a_continued_sweep_on_a_cluster(tmp_path, scheduler):
     s = load_sweep(f)
     lines = [line for line in proc.stderr.splitlines() if "] flow.Ca=" in line]
     order = [line.split("] ")[1].split(":")[0] for line in lines]
-    assert order[0] == "flow.Ca=0.2" and order.index("flow.Ca=0.3") < order.index("flow.Ca=0.4")
+    assert order == ["flow.Ca=0.1", "flow.Ca=0.2", "flow.Ca=0.3", "flow.Ca=0.4"]
     for p, src in zip(s.points, s.sources):
         want = None if src is None else str(s.points[src].path)
         assert load_case(p.path / "case.resolved.toml").start.from_run == want

@@ -32,13 +32,16 @@ parameter) are written into ``directory``.
 
 Continuation (``continuation = true``; off by default, and every point then starts
 from rest): the points must differ in one numeric key (any others have one value); they
-are ordered along it and the median one starts from rest.  From it two chains go out,
-one up and one down the key, and each point starts (``start.from_run``,
-:mod:`almansi.simulation.transfer`: time from 0, the solid's B kept, its stress
-rescaled by Ca_old / Ca_new) from the final state of the nearest completed point towards
-the median: its neighbour, or, if that one failed, the one before it (or from rest when
-none did).  A point waits for the state it starts from, so at most two points run at a
-time.  Every link is checked when the sweep is read (the keys of
+are ordered along it, the smallest value starts from rest, and each point after it
+starts (``start.from_run``, :mod:`almansi.simulation.transfer`: time from 0, the solid's
+B kept, its stress rescaled by Ca_old / Ca_new) from the final state of the nearest
+completed point below it: its neighbour, or, if that one failed, the one before it (or
+from rest when none did).  One chain, upwards: a state carries the error its start-up
+made in the solid's memory (docs/notes/2026-12-16-memory-error.md), and carried down
+to a smaller Ca that error is a larger part of D; continued downwards the Fig. 9 points
+below Ca = 0.2 took longer than from rest and did not all settle
+(docs/notes/2026-12-18-sweep-continuation.md).  A point waits for the state it starts
+from, so one point runs at a time.  Every link is checked when the sweep is read (the keys of
 :func:`~almansi.simulation.transfer.check_compatible`: a sweep of the mesh resolution,
 the channel or the particles cannot be continued).  Each point still stops at its own
 steady state (``time.steady_tol``), which is what makes continuation pay: a point that
@@ -244,9 +247,8 @@ def load_sweep(path) -> Sweep:
 def continuation_sources(points, src: str = "<sweep>") -> tuple[int | None, ...]:
     """The point each point of a continued sweep starts from (None: from rest).
 
-    The points are ordered along the one key in which they differ; the median one
-    starts from rest, and two chains go out from it, each point starting from its
-    neighbour towards the median.
+    The points are ordered along the one key in which they differ; the smallest value
+    starts from rest, and each other point from its neighbour below (module docstring).
 
     Raises
     ------
@@ -271,12 +273,9 @@ def continuation_sources(points, src: str = "<sweep>") -> tuple[int | None, ...]
         raise CaseError(f"{src}: continuation: {varying[0]} is not a number in every point; "
                         "continuation orders the points along a numeric key")
     order = sorted(range(n), key=lambda i: value[i])
-    mid = (n - 1) // 2
     sources: list[int | None] = [None] * n
-    for k in range(mid + 1, n):               # up from the median
-        sources[order[k]] = order[k - 1]
-    for k in range(mid - 1, -1, -1):          # and down
-        sources[order[k]] = order[k + 1]
+    for below, i in zip(order, order[1:]):     # one chain, up from the smallest value
+        sources[i] = below
     from almansi.simulation.transfer import check_compatible
     for i, s in enumerate(sources):
         if s is not None:
@@ -366,7 +365,8 @@ def run_sweep(sweep: Sweep, scheduler: str | None = None, workers: int | None = 
     -------
     list of dict
         One per point, in order: ``name``, ``values``, ``status``, ``skipped``,
-        ``message``, ``wall_seconds``, ``summary``.
+        ``message``, ``wall_seconds``, ``summary`` and, for a point that ran, ``start``
+        (the run directory whose state it started from, or None: from rest).
 
     Raises
     ------
