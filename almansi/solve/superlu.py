@@ -3,8 +3,8 @@ equilibrated matrix (registered as ``"superlu"``, always available).
 
 The fill-reducing permutation is a nested dissection of the graph of ``A + A^T``
 (:mod:`almansi.solve.ordering`): METIS, on the quotient graph of the problem's groups of
-unknowns when :meth:`LinearSolver.set_coordinates` gave them (the Stokes scene).  The matrix is scaled by a few Ruiz equilibration sweeps before
-factoring, so that the small threshold ``diag_pivot_thresh=0.001`` keeps nearly all
+unknowns when :meth:`LinearSolver.set_coordinates` gave them (the Stokes scene).  The matrix is scaled by a few Ruiz equilibration sweeps
+(:mod:`almansi.solve.equilibrate`) before factoring, so that the small threshold ``diag_pivot_thresh=0.001`` keeps nearly all
 pivots on the diagonal (off-diagonal pivots destroy the nested-dissection ordering).
 The first solve after every factorization checks the residual; a failed check switches
 that sparsity pattern to the safe setting (COLAMD with partial pivoting) for good.
@@ -19,6 +19,7 @@ import scipy.sparse.linalg as sla
 
 from almansi.config.registry import FACTOR_PRECISIONS
 from almansi.errors import LinearSolverError
+from almansi.solve.equilibrate import ruiz_scaling
 from almansi.solve.interface import Factorization, LinearSolver, linear_solvers, residual_check
 from almansi.solve.ordering import BALANCE, LEAF_SIZE, SYMMETRIC_ORDERINGS, fill_reducing_ordering
 
@@ -41,54 +42,23 @@ RUIZ_SWEEPS = 2
 SINGLE_RTOL = 1e-2
 
 
-def _ruiz_scaling(data, maps, n, sweeps):
-    """Row and column scale factors from ``sweeps`` Ruiz max-norm equilibration sweeps.
-
-    Returns (dr, dc, scaled data) with scaled data = data * dr[rows] * dc[cols]: every
-    row and column of the scaled matrix has a largest entry close to 1, so a relative
-    pivoting threshold compares like with like (velocity and pressure rows alike).
-    """
-    dr = np.ones(n)
-    dc = np.ones(n)
-    a = np.abs(data)
-    for _ in range(sweeps):
-        s = a * dr[maps.rows] * dc[maps.cols]
-        rmax = np.ones(n)
-        cmax = np.ones(n)
-        rmax[maps.r_present] = np.maximum.reduceat(s, maps.r_ptr)
-        cmax[maps.c_present] = np.maximum.reduceat(s[maps.csc_order], maps.c_ptr)
-        rmax[rmax == 0] = 1.0
-        cmax[cmax == 0] = 1.0
-        dr /= np.sqrt(rmax)
-        dc /= np.sqrt(cmax)
-    return dr, dc, data * dr[maps.rows] * dc[maps.cols]
-
-
 class _SuperLUMaps:
     """Pattern-only index maps of the SuperLU backend."""
 
     def __init__(self, A: sp.csr_matrix, perm: np.ndarray):
         n = A.shape[0]
         self.perm = perm
-        self.rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))
-        self.cols = A.indices.astype(np.int64)
-        pos = sp.csr_matrix((np.arange(A.nnz, dtype=np.int64), A.indices, A.indptr),
-                            shape=A.shape)
-        # column-major visiting order of the entries (for column maxima)
-        rnz = np.diff(A.indptr) > 0
-        self.r_present = np.flatnonzero(rnz)
-        self.r_ptr = A.indptr[:-1][rnz].astype(np.int64)
-        c = pos.tocsc()
-        cnz = np.diff(c.indptr) > 0
-        self.csc_order = c.data.astype(np.int64)
-        self.c_present = np.flatnonzero(cnz)
-        self.c_ptr = c.indptr[:-1][cnz].astype(np.int64)
-        # structure of P A P^T in CSC and where each of its entries comes from
-        pp = pos[perm][:, perm].tocsc()
-        pp.sort_indices()
-        self.src = pp.data.astype(np.int64)
-        self.p_indices = pp.indices
-        self.p_indptr = pp.indptr
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))     # (nnz,)
+        # structure of P A P^T in CSC (sorted indices) and where each of its entries comes
+        # from: entry k of A goes to row iperm[row k], column iperm[col k]; a stable sort
+        # by new column, then new row, orders the entries column-major
+        iperm = np.empty(n, dtype=np.int64)
+        iperm[perm] = np.arange(n, dtype=np.int64)
+        new_r, new_c = iperm[rows], iperm[A.indices]
+        self.src = np.lexsort((new_r, new_c))
+        self.p_indices = new_r[self.src].astype(np.int32)
+        self.p_indptr = np.concatenate([[0], np.cumsum(np.bincount(new_c, minlength=n))]
+                                       ).astype(np.int32)
         self.fallback = False   # set when the threshold-pivoting check failed
         self.double = False     # set when a single-precision factorization was not enough
 
@@ -202,7 +172,8 @@ class _SuperLUFactorization(Factorization):
         self._A = sp.csr_matrix((A.data.copy(), self._pattern.indices, self._pattern.indptr),
                                 shape=A.shape)
         if s.scale > 0 and A.nnz:
-            dr, dc, data = _ruiz_scaling(A.data, m, n, s.scale)
+            dr, dc, data = ruiz_scaling(A.data, self._pattern.indptr, self._pattern.indices,
+                                        n, s.scale)
         else:
             dr = dc = None
             data = A.data
