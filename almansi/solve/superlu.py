@@ -46,19 +46,15 @@ class _SuperLUMaps:
     """Pattern-only index maps of the SuperLU backend."""
 
     def __init__(self, A: sp.csr_matrix, perm: np.ndarray):
-        n = A.shape[0]
         self.perm = perm
-        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(A.indptr))     # (nnz,)
-        # structure of P A P^T in CSC (sorted indices) and where each of its entries comes
-        # from: entry k of A goes to row iperm[row k], column iperm[col k]; a stable sort
-        # by new column, then new row, orders the entries column-major
-        iperm = np.empty(n, dtype=np.int64)
-        iperm[perm] = np.arange(n, dtype=np.int64)
-        new_r, new_c = iperm[rows], iperm[A.indices]
-        self.src = np.lexsort((new_r, new_c))
-        self.p_indices = new_r[self.src].astype(np.int32)
-        self.p_indptr = np.concatenate([[0], np.cumsum(np.bincount(new_c, minlength=n))]
-                                       ).astype(np.int32)
+        # structure of P A P^T in CSC and where each of its entries comes from
+        pos = sp.csr_matrix((np.arange(A.nnz, dtype=np.int64), A.indices, A.indptr),
+                            shape=A.shape)
+        pp = pos[perm][:, perm].tocsc()
+        pp.sort_indices()
+        self.src = pp.data.astype(np.int64)
+        self.p_indices = pp.indices
+        self.p_indptr = pp.indptr
         self.fallback = False   # set when the threshold-pivoting check failed
         self.double = False     # set when a single-precision factorization was not enough
 
