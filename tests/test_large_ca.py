@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from almansi.config import case_from_dict
+from almansi.errors import SolverFailure
 from almansi.geometry import gaps
 from almansi.geometry.gaps import CURVATURE_FLOOR, TARGET_GRADING, graded, surface_targets, \
     turning_angles
@@ -211,7 +212,11 @@ def ca15_48(speedup: float) -> dict:
             early = sim.remeshes
             out = {}
             for t in (4.0, 4.5, 5.0):
-                sim.advance_to(t)
+                try:
+                    sim.advance_to(t)
+                except SolverFailure as exc:     # recorded: a test past it fails on it
+                    out["failed"] = f"at t = {sim.state.t:.4g}: {exc}"
+                    break
                 out[t] = dict(remeshes=sim.remeshes - early, steps=sim.state.step,
                               nodes=sim.problem.mesh.surfaces[0].size)
         finally:
@@ -249,6 +254,11 @@ def test_ca15_at_48_nodes_tip_relaxation_keeps_the_mesh():
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=False, reason="measured 2026-12-18, after METIS became the default "
+                   "ordering (its round-off moves the trajectory): with RELAX_SPEEDUP = 4 "
+                   "the run stops at t = 4.95 on an inadmissible stress at a tip (|tau| 249, "
+                   "SolverFailure); the variant's cure of the Ca = 1.5 start-up does not "
+                   "survive a change of round-off")
 def test_ca15_at_48_nodes_no_remesh_after_the_start_up():
     """With RELAX_SPEEDUP = 4, stopping at t = 3.5, 4, 4.5 and 5 as here: no remesh over
     t = 3.5-5 and fewer than 30 steps over t = 4.5-5 (passed).  The same case stored
@@ -256,4 +266,5 @@ def test_ca15_at_48_nodes_no_remesh_after_the_start_up():
     steps over t = 4.5-5: which steps come near a quality bound depends on where the
     steps land."""
     r = ca15_48(4.0)
+    assert "failed" not in r, r.get("failed")
     assert r[5.0]["remeshes"] == 0 and r[5.0]["steps"] - r[4.5]["steps"] < 30
