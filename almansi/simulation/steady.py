@@ -67,6 +67,10 @@ class SteadyWatch:
     inclination phi vary by at most ``tol`` (relative; phi relative to 90 degrees) over
     the last ``window`` time units of output rows (0: never)."""
 
+    #: rows kept and first verdict: after SPAN windows of output (less SLACK), with at
+    #: least MIN_ROWS rows
+    SPAN, SLACK, MIN_ROWS = 1.0, 0.0, 3
+
     def __init__(self, n_particles: int, tol: float, window: float):
         self.n, self.tol, self.window = n_particles, tol, window
         self.rows: deque = deque()
@@ -78,6 +82,7 @@ class SteadyWatch:
         self.t_first = None
 
     def update(self, row: dict) -> bool:
+        """Take one output row; whether the run is steady now."""
         if self.tol <= 0 or self.n == 0:
             return False
         t = row["time"]
@@ -85,52 +90,35 @@ class SteadyWatch:
             self.t_first = t
         self.rows.append((t, [row[f"p{k}_D"] for k in range(self.n)],
                           [row[f"p{k}_phi"] for k in range(self.n)]))
-        while self.rows and self.rows[0][0] < t - self.window - 1e-9:
+        span = self.SPAN * self.window
+        while self.rows and self.rows[0][0] < t - span - 1e-9:
             self.rows.popleft()
-        if t - self.t_first < self.window or len(self.rows) < 3:
+        if t - self.t_first < span - self.SLACK or len(self.rows) < self.MIN_ROWS:
             return False
+        T = np.array([r[0] for r in self.rows])                    # (n_rows,)
         D = np.array([r[1] for r in self.rows])                    # (n_rows, n)
         phi = np.array([r[2] for r in self.rows])
         if not (np.isfinite(D).all() and np.isfinite(phi).all()):
             return False
+        return self.steady(T, D, phi)
+
+    def steady(self, T, D, phi) -> bool:
+        """The range rule on the kept rows."""
         dD = np.ptp(D, axis=0) / np.maximum(np.abs(D).mean(axis=0), 1e-12)
         dphi = np.ptp(phi, axis=0) / 90.0
         return bool(max(dD.max(), dphi.max()) <= self.tol)
 
 
-class MeanSteadyWatch:
+class MeanSteadyWatch(SteadyWatch):
     """Decides when a run has reached its steady state in the mean: the means over the
     last ``window`` of every particle's D and phi have changed by at most ``tol``
     (relative) since half a window before (0: never).  Same interface as
     :class:`SteadyWatch`."""
 
-    def __init__(self, n_particles: int, tol: float, window: float):
-        self.n, self.tol, self.window = n_particles, tol, window
-        self.rows: deque = deque()
-        self.t_first = None
+    SPAN, SLACK, MIN_ROWS = 1.5, 1e-9, 6
 
-    def reset(self) -> None:
-        """Forget the rows seen so far (the window starts again at the next one)."""
-        self.rows.clear()
-        self.t_first = None
-
-    def update(self, row: dict) -> bool:
-        if self.tol <= 0 or self.n == 0:
-            return False
-        t = row["time"]
-        if self.t_first is None:
-            self.t_first = t
-        self.rows.append((t, [row[f"p{k}_D"] for k in range(self.n)],
-                          [row[f"p{k}_phi"] for k in range(self.n)]))
-        while self.rows and self.rows[0][0] < t - 1.5 * self.window - 1e-9:
-            self.rows.popleft()
-        if t - self.t_first < 1.5 * self.window - 1e-9 or len(self.rows) < 6:
-            return False
-        T = np.array([r[0] for r in self.rows])
-        D = np.array([r[1] for r in self.rows])
-        phi = np.array([r[2] for r in self.rows])
-        if not (np.isfinite(D).all() and np.isfinite(phi).all()):
-            return False
+    def steady(self, T, D, phi) -> bool:
+        """The rule of the window means (:func:`mean_change`)."""
         return bool(mean_change(T, D, phi, self.window)["change"].max() <= self.tol)
 
 
