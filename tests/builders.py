@@ -117,3 +117,23 @@ def stepper(problem, newton_solver=None, *, case: Case = DEFAULT, **overrides) -
     values.update(overrides)
     return Stepper(problem, newton(case=case) if newton_solver is None else newton_solver,
                    **values)
+
+
+def grid_graph(m: int):
+    """The 9-point graph of an m x m grid (P1 on squares), ``(m^2, m^2)`` int8 CSR,
+    and its points ``(m^2, 2)``."""
+    import scipy.sparse as sp
+    i = np.arange(m * m)
+    x, y = i % m, i // m
+    rows, cols = [], []
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            if dx == dy == 0:
+                continue
+            xx, yy = x + dx, y + dy
+            ok = (xx >= 0) & (xx < m) & (yy >= 0) & (yy < m)
+            rows.append(i[ok])
+            cols.append((yy * m + xx)[ok])
+    r, c = np.concatenate(rows), np.concatenate(cols)
+    S = sp.csr_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m * m, m * m))
+    return S, np.stack([x, y], axis=1).astype(float)

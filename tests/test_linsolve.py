@@ -5,6 +5,7 @@ import builtins
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import builders
 
 from almansi.solve import interface
 from almansi.solve import ordering as orderings
@@ -276,25 +277,10 @@ def test_pardiso_backend(system):
         solver.factor(K).solve(np.random.default_rng(0).standard_normal(K.shape[0]))
 
 
-def _grid(m, periodic=False):
-    """The 9-point graph of an m x m grid (P1 on squares) and its points."""
-    i = np.arange(m * m)
-    x, y = i % m, i // m
-    rows, cols = [], []
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            if dx == dy == 0:
-                continue
-            xx, yy = x + dx, y + dy
-            if periodic:
-                xx = xx % m
-            ok = (xx >= 0) & (xx < m) & (yy >= 0) & (yy < m)
-            rows.append(i[ok])
-            cols.append((yy * m + xx)[ok])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    S = sp.csr_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m * m, m * m))
-    A = (sp.identity(m * m) * 9.0 - S.astype(float)).tocsr()
-    return A, np.stack([x, y], 1).astype(float)
+def _grid(m):
+    """The 9-point graph of an m x m grid as a diagonally dominant matrix, and its points."""
+    S, xy = builders.grid_graph(m)
+    return (sp.identity(m * m) * 9.0 - S.astype(float)).tocsr(), xy
 
 
 def _stokes_solid_jacobian(Re: float, nodes: int = 48):

@@ -4,34 +4,17 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+import builders
 from almansi.solve import ordering, quotient
 from almansi.solve.interface import make_solver
 
-
-
-def _grid(m):
-    """The 9-point graph of an m x m grid and its points."""
-    i = np.arange(m * m)
-    x, y = i % m, i // m
-    rows, cols = [], []
-    for dx in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            if dx == dy == 0:
-                continue
-            xx, yy = x + dx, y + dy
-            ok = (xx >= 0) & (xx < m) & (yy >= 0) & (yy < m)
-            rows.append(i[ok])
-            cols.append((yy * m + xx)[ok])
-    r, c = np.concatenate(rows), np.concatenate(cols)
-    S = sp.csr_matrix((np.ones(r.size, np.int8), (r, c)), shape=(m * m, m * m))
-    return S, np.stack([x, y], axis=1).astype(float)
 
 
 def _three_per_point(m):
     """Three unknowns at every point of an m x m grid, all coupled to the neighbours'
     (a P1 system with three fields): the structure, the points, the point of every
     unknown and a priority 0, 1, 2 by field."""
-    S, xy = _grid(m)
+    S, xy = builders.grid_graph(m)
     B = sp.kron(S + sp.identity(m * m), np.ones((3, 3)), format="csr")
     n = B.shape[0]
     point = np.arange(n) // 3
