@@ -254,9 +254,11 @@ class MeshMotion:
             half_chord = 0.5 * np.linalg.norm(np.roll(P, -1, 0) - np.roll(P, 1, 0), axis=1)
             h = None if targets is None else targets[k]
             base = None if self.base_spacing is None else float(self.base_spacing[k])
-            # the tips: the curvature part of the targets (a narrow gap alone is not)
-            hc = (curvature_targets(P, base, self.max_turn)
-                  if h is not None and base is not None and self.max_turn > 0 else None)
+            # the tips: the curvature part of the targets (a narrow gap alone is not),
+            # needed only by the two tip terms, both off by default
+            tip_terms = RELAX_SPEEDUP > 1 or FOLLOW_STRETCH
+            hc = (curvature_targets(P, base, self.max_turn) if tip_terms and h is not None
+                  and base is not None and self.max_turn > 0 else None)
             refined = hc is not None and float(np.min(hc)) < REFINED_BELOW * base
             slide = (self._spacing_velocity(P, n, h, base, hc if refined else None)
                      if self.relax_time > 0 else np.zeros_like(P))
