@@ -97,14 +97,14 @@ class SurfaceDistance:
         self._lo = np.array([lo[k] + sh for k in range(len(lo)) for sh in shift]).reshape(-1, 2)
         self._hi = np.array([hi[k] + sh for k in range(len(hi)) for sh in shift]).reshape(-1, 2)
 
-    def box_distances(self, points: np.ndarray) -> np.ndarray:
-        """Lower bounds ``(m, 3 n_particles)`` of the distances from ``points (m, 2)`` to
-        every surface image: the distances to their bounding boxes, shrunk by a relative
-        1e-9 so that round-off never lifts one above the distance :meth:`nearest`
-        computes.  Used to skip the images too far away to matter."""
-        p = np.asarray(points, dtype=np.float64).reshape(-1, 1, 2)
-        gap = np.maximum(np.maximum(self._lo[None] - p, p - self._hi[None]), 0.0)
-        return np.hypot(gap[..., 0], gap[..., 1]) * (1.0 - 1e-9)
+    def box_distance(self, points: np.ndarray, j: int) -> np.ndarray:
+        """A lower bound ``(m,)`` of the distances from ``points (m, 2)`` to surface
+        image ``j`` (:meth:`image`): the distance to its bounding box, shrunk by a
+        relative 1e-9 so that round-off never lifts it above the distance
+        :meth:`nearest` computes.  Used to skip the images too far away to matter."""
+        p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        gap = np.maximum(np.maximum(self._lo[j] - p, p - self._hi[j]), 0.0)     # (m, 2)
+        return np.hypot(gap[:, 0], gap[:, 1]) * (1.0 - 1e-9)
 
     @property
     def n_images(self) -> int:
@@ -153,15 +153,13 @@ def gap_size(polygons, L: float, H: float, n_across: float):
     """The size bound ``h_gap(points (m, 2)) -> (m,)`` that puts ``n_across`` elements
     across every gap (module docstring)."""
     if not len(polygons) or n_across <= 0:
-        return lambda p, bound=None, boxes=None: np.full(np.asarray(p).reshape(-1, 2).shape[0],
-                                                         np.inf)
+        return lambda p, bound=None: np.full(np.asarray(p).reshape(-1, 2).shape[0], np.inf)
     dist = SurfaceDistance(polygons, L)
 
-    def h(points, bound=None, boxes=None):
+    def h(points, bound=None):
         """``bound (m,)``, optional: the value is needed only where it is below it; it is
         then exact there and at least ``bound`` elsewhere (the surfaces whose bounding
-        box is too far from a point to bring its gap below ``bound`` are not measured).
-        ``boxes``: :meth:`SurfaceDistance.box_distances` of the points, if at hand."""
+        box is too far from a point to bring its gap below ``bound`` are not measured)."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         if bound is None:
             d = np.sort(dist.all(pts), axis=1)
@@ -169,10 +167,9 @@ def gap_size(polygons, L: float, H: float, n_across: float):
             # a gap below bound has its nearest surface within n_across * bound, and its
             # second one too, or else the wall term is the smaller
             reach = n_across * np.asarray(bound, dtype=np.float64) * (1.0 + 1e-9)
-            B = dist.box_distances(pts) if boxes is None else boxes
             d = np.full((pts.shape[0], dist.n_images), np.inf)
             for j in range(dist.n_images):
-                sel = np.flatnonzero(B[:, j] < reach)
+                sel = np.flatnonzero(dist.box_distance(pts, j) < reach)
                 if sel.size:
                     d[sel, j] = dist.to_polygon(pts[sel], *dist.image(j))
             d = np.sort(d, axis=1)

@@ -88,14 +88,13 @@ def _size_function(shapes, h_far, grading, L, H, gap_elements):
         # a surface image whose bounding box is so far from a point that even its finest
         # spacing, graded over that distance, is no smaller than the size found so far
         # cannot lower it: it is not measured (the sizes are the same to the bit)
-        B = dist.box_distances(p)                                  # (m, 3 n_particles)
         for j in range(dist.n_images):
             k, s = dist.image(j)
-            sel = np.flatnonzero(least[k] + grading * B[:, j] < out)
+            sel = np.flatnonzero(least[k] + grading * dist.box_distance(p, j) < out)
             if sel.size:
                 d, i = dist.nearest(p[sel], k, s)
                 out[sel] = np.minimum(out[sel], local[k][i] + grading * d)
-        return np.minimum(out, np.maximum(h_gap(p, bound=out, boxes=B), 1e-6 * h_far))
+        return np.minimum(out, np.maximum(h_gap(p, bound=out), 1e-6 * h_far))
     return h
 
 
