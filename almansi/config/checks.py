@@ -42,6 +42,17 @@ def check_case(case: Case) -> None:
                         f"{start:g} nodes (surface_nodes x startup_refine), more than "
                         f"{SURFACE_NODES_MAX}: {SURFACE_NODES_REASON}")
     check_wall_motion(case)
+    if case.start.shape == "tank_treading":
+        if case.start.from_run is not None:
+            raise CaseError(f"{src}: start.shape: 'tank_treading' and start.from_run both "
+                            "say what the run starts from; give one")
+        if case.channel.wall_motion == "oscillatory":
+            raise CaseError(f"{src}: start.shape: 'tank_treading' is the steady state of "
+                            "steady shear, not of channel.wall_motion = 'oscillatory'")
+        if case.flow.Re > 0 and case.channel.initial_flow != "shear":
+            raise CaseError(f"{src}: start.shape: 'tank_treading' at Re = {case.flow.Re:g} "
+                            "needs channel.initial_flow = 'shear' (the particles start "
+                            "stressed in the developed flow, not in a fluid at rest)")
     H, L = case.channel.H, case.channel.L
     for i, (x, y) in enumerate(case.output.probes):
         if not (0.0 <= x <= L and 0.0 <= y <= H):

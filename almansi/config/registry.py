@@ -21,6 +21,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "stress trace": ("transported", "constrained"),
     "factor precision": ("single", "double"),
     "initial flow": ("rest", "shear"),
+    "start shape": ("circle", "tank_treading"),
     "wall motion": ("steady", "stop", "oscillatory"),
     "sweep mode": ("product", "zip"),
     "steady measure": ("range", "mean"),
@@ -36,6 +37,7 @@ SURFACE_NORMALS = CHOICES["surface normal"]
 STRESS_TRACES = CHOICES["stress trace"]
 FACTOR_PRECISIONS = CHOICES["factor precision"]
 INITIAL_FLOWS = CHOICES["initial flow"]
+START_SHAPES = CHOICES["start shape"]
 WALL_MOTIONS = CHOICES["wall motion"]
 SWEEP_MODES = CHOICES["sweep mode"]
 

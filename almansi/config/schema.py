@@ -340,6 +340,15 @@ class StartConfig:
         "Use it to reach a steady state near one already computed (another Ca, Re or wall "
         "speed; sweeps: continuation = true); the same channel, particles, law and mesh "
         "resolution are required (almansi/simulation/transfer.py).", nonempty=True))
+    shape: str = field(default="circle", metadata=_rule(
+        "circle: the particles start as unstressed circles; tank_treading: each starts in "
+        "the exact steady state of its disc in unbounded shear at its Ca (an ellipse with "
+        "D = Ca/sqrt(1+Ca^2), cos 2 phi = D, its uniform B; almansi.physics.exact."
+        "tank_treading), so that the run only has the confinement's and the neighbours' "
+        "small change left to make.  Use it for steady answers: it skips the impulsive "
+        "start-up and the error it leaves in the solid's memory; keep circle for the "
+        "start-up itself.  Needs channel.initial_flow = 'shear' at Re > 0.",
+        choice="start shape"))
 
 
 #: Why each experimental option is one, for the warning it gives when it is changed.

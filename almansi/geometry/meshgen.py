@@ -59,6 +59,19 @@ class ParticleShape:
         return ParticleShape(np.stack([center[0] + r * np.cos(th),
                                        center[1] + r * np.sin(th)], axis=1))
 
+    @staticmethod
+    def ellipse(center, diameter: float, D: float, phi: float, n: int) -> "ParticleShape":
+        """``n`` points (equal steps of the parameter) on the ellipse of the circle's area
+        with deformation ``D`` = (a - b)/(a + b) and its major axis at ``phi`` (radians)
+        from the x axis: the circle stretched by sqrt(k) = sqrt((1 + D)/(1 - D))."""
+        k = (1.0 + D) / (1.0 - D)
+        th = 2 * np.pi * np.arange(n) / n
+        r = 0.5 * diameter
+        x, y = r * np.sqrt(k) * np.cos(th), r / np.sqrt(k) * np.sin(th)
+        c, s = np.cos(phi), np.sin(phi)
+        return ParticleShape(np.stack([center[0] + c * x - s * y,
+                                       center[1] + s * x + c * y], axis=1))
+
     @property
     def spacing(self) -> float:
         """Typical node spacing: the median edge length."""
@@ -246,11 +259,24 @@ def channel_mesh(L: float, H: float, shapes=(), *, far_size: float, grading: flo
     return build_mesh(v, tri, region, surfaces, L, H, x0, cut=cut)
 
 
-def case_shapes(case) -> list[ParticleShape]:
-    """Circular particle shapes of a case: ``mesh.surface_nodes`` equally spaced nodes,
-    or, where particles start close to each other or to a wall, nodes refined into the
-    gap (spacing gap / ``mesh.gap_elements``) on the exact circle."""
+def case_shapes(case, deformations=None) -> list[ParticleShape]:
+    """The particle shapes of a case's first mesh.
+
+    Circles (``deformations`` None): ``mesh.surface_nodes`` equally spaced nodes, or,
+    where particles start close to each other or to a wall, nodes refined into the gap
+    (spacing gap / ``mesh.gap_elements``) on the exact circle.  Ellipses of the circles'
+    areas (``deformations``: (D, phi) of each particle, ``start.shape = "tank_treading"``):
+    as many nodes, equidistributed in arc length, refined where the surface bends by more
+    than ``case.surface_turn_limit()`` per node and into gaps.
+
+    Raises
+    ------
+    CaseError : an ellipse reaches within ``mesh.min_gap`` diameters of a wall or of
+        another particle.
+    """
     m = case.mesh
+    if deformations is not None:
+        return _ellipse_shapes(case, deformations)
     shapes = [ParticleShape.circle(p.center, p.diameter, m.surface_nodes)
               for p in case.particles]
     if m.gap_elements <= 0 or not shapes:
@@ -269,6 +295,45 @@ def case_shapes(case) -> list[ParticleShape]:
                              case.channel.L, case.channel.H, m.gap_elements, [h0] * len(polys))[0]
         out.append(ParticleShape(resample_polygon(fine, hf, n_min=m.surface_nodes)))
     return out
+
+
+def _ellipse_shapes(case, deformations) -> list[ParticleShape]:
+    """:func:`case_shapes` for particles that start as ellipses."""
+    from almansi.errors import CaseError
+    m, c = case.mesh, case.channel
+    fine = [ParticleShape.ellipse(p.center, p.diameter, D, phi, 64 * m.surface_nodes).points
+            for p, (D, phi) in zip(case.particles, deformations)]
+    for i, (p, P) in enumerate(zip(case.particles, fine)):
+        gap = min(P[:, 1].min(), c.H - P[:, 1].max())
+        if gap < m.min_gap * p.diameter:
+            raise CaseError(f"{case.source}: start.shape: the tank-treading ellipse of "
+                            f"particles[{i}] comes within {gap / p.diameter:.3g} diameters "
+                            f"of a wall, below mesh.min_gap = {m.min_gap:g}")
+    dist = SurfaceDistance(fine, c.L)
+    for i, P in enumerate(fine):
+        for j in range(dist.n_images):
+            kj, s = dist.image(j)
+            if kj < i or (kj == i and s == 0):
+                continue
+            d = min(case.particles[i].diameter, case.particles[kj].diameter)
+            gap = float(np.min(dist.to_polygon(P[::16], kj, s)))
+            inside = _inside(P[::16], dist, kj, s)
+            if inside or gap < m.min_gap * d:
+                raise CaseError(f"{case.source}: start.shape: the tank-treading ellipses of "
+                                f"particles[{i}] and particles[{kj}] overlap or come within "
+                                f"mesh.min_gap = {m.min_gap:g} diameters")
+    base = [float(np.sum(np.linalg.norm(np.roll(P, -1, 0) - P, axis=1))) / m.surface_nodes
+            for P in fine]
+    targets = surface_targets(fine, c.L, c.H, m.gap_elements, base, case.surface_turn_limit())
+    return [ParticleShape(resample_polygon(P, h, n_min=m.surface_nodes))
+            for P, h in zip(fine, targets)]
+
+
+def _inside(points, dist, k, shift) -> bool:
+    """Whether any of ``points`` lies inside image ``shift`` of surface ``k``."""
+    from matplotlib.path import Path
+    P = dist.polygons[k] + np.array([shift * dist.L, 0.0])
+    return bool(Path(P).contains_points(points).any())
 
 
 def initial_cut(case, shapes=None):
@@ -295,11 +360,11 @@ def initial_cut(case, shapes=None):
         raise CaseError(f"{case.source}: {exc}") from None
 
 
-def case_mesh(case) -> Mesh:
+def case_mesh(case, deformations=None) -> Mesh:
     """The initial mesh of a case, its particles wrapped into the channel of the cut
-    chosen by :func:`initial_cut`."""
+    chosen by :func:`initial_cut`; ``deformations`` as :func:`case_shapes`."""
     c, m = case.channel, case.mesh
-    shapes = case_shapes(case)
+    shapes = case_shapes(case, deformations)
     x0, cut = initial_cut(case, shapes)
     pts, _ = cutlib.wrap_polygons([s.points for s in shapes], c.L, x0, cut)
     return channel_mesh(c.L, c.H, [ParticleShape(P) for P in pts], far_size=m.far_size,

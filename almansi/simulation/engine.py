@@ -39,6 +39,7 @@ from almansi.simulation import checkpoint
 from almansi.simulation.callbacks import Callback, EveryStep, Moment
 from almansi.simulation.checks import default_checks
 from almansi.simulation import remeshing
+from almansi.simulation.initial import start_deformations, tank_treading_stress
 from almansi.simulation.setup import (build_problem, couette_profile, linear_solver, max_step,
                                       wall_speed_at, wall_strain_at)
 from almansi.solve.newton import NewtonSolver
@@ -98,7 +99,8 @@ class Simulation:
             self.startup_pending = False
         self.diameters = np.array([p.diameter for p in case.particles])
         if problem is None:
-            problem = build_problem(case, case_mesh(self._startup_case())
+            problem = build_problem(case, case_mesh(self._startup_case(),
+                                                    start_deformations(case))
                                     if self.startup_pending else None)
         self.problem = problem
         self.newton = NewtonSolver(linear_solver(case), tol=case.newton_tolerance(),
@@ -108,6 +110,9 @@ class Simulation:
         self.state = self.stepper.initial_state()
         if case.channel.initial_flow == "shear":
             self.state = self._sheared(self.state)
+        if case.start.shape == "tank_treading" and case.start.from_run is None:
+            self.state = dataclasses.replace(
+                self.state, U=tank_treading_stress(case, self.problem, self.state.U))
         mesh = self.problem.mesh
         self.areas0 = [surface_area(mesh, k) for k in range(mesh.n_particles)]
         self.dt = case.time.dt

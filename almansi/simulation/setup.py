@@ -16,6 +16,7 @@ from almansi.physics.constitutive import law
 from almansi.physics.exact import startup
 from almansi.physics.oscillatory import channel_velocity
 from almansi.physics.problem import FlowProblem, Solid
+from almansi.simulation.initial import start_deformations
 from almansi.solve.interface import make_solver
 
 
@@ -79,7 +80,7 @@ def linear_solver(case: Case):
 def build_problem(case: Case, mesh=None) -> FlowProblem:
     """The monolithic problem of a case on ``mesh`` (default: the case's initial mesh)."""
     c = case.channel
-    mesh = case_mesh(case) if mesh is None else mesh
+    mesh = case_mesh(case, start_deformations(case)) if mesh is None else mesh
     wall = lambda x, y, t: np.stack([wall_speed_at(case, t) * (y - 0.5 * c.H),
                                      np.zeros_like(y)], axis=1)
     solid = None

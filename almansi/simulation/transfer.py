@@ -45,6 +45,7 @@ from almansi.errors import CheckpointError
 from almansi.geometry.mesh import build_mesh
 from almansi.io.rundir import CHECKPOINT, RESOLVED_CASE
 from almansi.simulation import checkpoint as ck
+from almansi.simulation.initial import node_particles
 from almansi.simulation.setup import build_problem
 from almansi.stepping.stepper import State
 
@@ -142,14 +143,6 @@ def check_compatible(old: Case, new: Case, where: str) -> None:
 def stress_factors(old: Case, new: Case) -> tuple[float, ...]:
     """``Ca_old / Ca_new`` of each particle: the factor on its stress that keeps B."""
     return tuple(old.particle_ca(i) / new.particle_ca(i) for i in range(len(new.particles)))
-
-
-def node_particles(problem) -> np.ndarray:
-    """The particle (0, 1, ...) of every stress node of ``problem``, ``(n_tau,)``."""
-    mesh, sd = problem.mesh, problem.stress
-    owner = np.zeros(len(mesh.nodes), np.int64)
-    owner[mesh.cells[sd.tris]] = mesh.region[sd.tris][:, None]     # region k + 1: particle k
-    return owner[sd.node] - 1
 
 
 def rescale_stress(problem, U: np.ndarray, factors) -> np.ndarray:

@@ -75,6 +75,10 @@ VARIANTS = {
                         {"mesh": {"curved_surfaces": True}}),
     "curved, 1.5x nodes": ("curved surfaces and 1.5x the surface nodes",
                            {"nodes": 1.5, "mesh": {"curved_surfaces": True}}),
+    "tank-treading start": ("start in the exact steady state of unbounded shear, fluid "
+                            "in the developed shear flow",
+                            {"start": {"shape": "tank_treading"},
+                             "channel": {"initial_flow": "shear"}}),
     "Ca 0.5": ("Ca = 0.5 (sharper tips)", {"flow": {"Ca": 0.5}}),
     "Ca 0.5, curved": ("Ca = 0.5 on curved surfaces",
                        {"flow": {"Ca": 0.5}, "mesh": {"curved_surfaces": True}}),

@@ -33,6 +33,7 @@ import numpy as np
 from almansi import __version__
 from almansi.config import Case, case_from_dict
 from almansi.io.rheology import rheology_averages
+from almansi.physics.exact import tank_treading_rheology
 from almansi.validation.runs import integrate
 from tools.validate.docs import replace_between, update_page
 
@@ -77,7 +78,7 @@ def unbounded(rows: list[dict]) -> list[dict]:
         at = [r for r in rows if r["Ca"] == Ca]
         if len({r["H"] for r in at}) >= 2:
             out.append(dict(Ca=Ca, intrinsic_viscosity=extrapolate(at),
-                            N1_over_phi=extrapolate(at, "N1_over_phi")))
+                            N1_over_phi=extrapolate(at, "N1_over_phi"), D=extrapolate(at, "D")))
     return out
 
 
@@ -106,9 +107,17 @@ def render(conf: dict, ca: dict) -> str:
     ext = unbounded(ca["rows"])
     if ext:
         lines += ["", "Extrapolated to unbounded shear at each Ca (line in (d/H)^2 through the "
-                      "two widest channels):", "", "| Ca | [eta] | N1 / phi |", "|---|---|---|"]
-        lines += [f"| {r['Ca']:g} | {r['intrinsic_viscosity']:.4f} | {r['N1_over_phi']:.4f} |"
-                  for r in ext]
+                      "two widest channels), against the exact steady state of a neo-Hookean "
+                      "disc in unbounded shear (almansi.physics.exact.tank_treading: "
+                      "D = Ca / sqrt(1 + Ca^2), [eta] = 2 (1 - Ca^2), N1 / phi = 8 Ca):", "",
+                  "| Ca | D | exact | [eta] | exact | N1 / phi | exact |",
+                  "|---|---|---|---|---|---|---|"]
+        for r in ext:
+            x = tank_treading_rheology(r["Ca"])
+            D = f"{r['D']:.5f}" if "D" in r else "-"
+            lines.append(f"| {r['Ca']:g} | {D} | {x['D']:.5f} | {r['intrinsic_viscosity']:.4f} | "
+                         f"{x['intrinsic_viscosity']:.4f} | {r['N1_over_phi']:.4f} | "
+                         f"{x['N1_over_phi']:.4f} |")
     return "\n".join(lines) + "\n"
 
 
