@@ -129,10 +129,13 @@ def test_the_examples_of_the_callbacks_page(tmp_path, monkeypatch, capsys):
     scope = {}
     exec(compile(blocks[0], "callbacks.md", "exec"), scope)
     lines = capsys.readouterr().out.splitlines()
-    assert len(lines) == 5 and all(re.match(r"t = 0\.\d\d: max \|tau\| \d", s) for s in lines)
+    assert all(re.match(r"t = 0\.\d\d: max \|tau\| \d", s) for s in lines)
     assert scope["summary"]["status"] == "completed"
     t = [s[0] for s in scope["samples"]]
-    assert t == sorted(t) and 0.1 <= t[0] < 0.2 and len(t) == 5
+    # one sample at the first step past each multiple of 0.1 (a step that passes two
+    # multiples gives one sample)
+    assert len(lines) == len(t) >= 4 and t == sorted(t) and 0.1 <= t[0] < 0.2
+    assert len({int(x / 0.1 + 1e-9) for x in t}) == len(t)
     assert all(s[1] > 0 for s in scope["samples"])
     n = len(scope["samples"])
     exec(compile(blocks[1], "callbacks.md", "exec"), scope)

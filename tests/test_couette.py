@@ -67,7 +67,8 @@ def test_initial_shear_flow_is_steady_and_unstresses_a_particle():
     assert sim.row(0.0)["couette_error_l2"] < 1e-10
     particle = {"flow": {"Re": 5.0, "Ca": 0.2}, "channel": {"H": 4.0, "L": 4.0},
                 "particles": [{"center": [2.0, 2.0]}], "mesh": {"surface_nodes": 32,
-                "far_size": 0.6}, "time": {"t_end": 0.2, "dt": 0.01}}
+                "far_size": 0.6}, "time": {"t_end": 0.2, "dt": 0.01},
+                "start": {"shape": "circle"}}
     D = {}
     for start in ("rest", "shear"):
         particle["channel"]["initial_flow"] = start

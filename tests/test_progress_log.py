@@ -18,7 +18,8 @@ SMALL = {"flow": {"Re": 0.125, "Ca": 0.2}, "channel": {"H": 4.0, "L": 8.0},
          "particles": [{"center": [4.0, 2.0]}],
          "mesh": {"surface_nodes": 24, "far_size": 1.0, "grading": 0.5},
          "time": {"t_end": 0.75, "dt": 0.01},
-         "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False}}
+         "output": {"interval": 0.25, "fields_interval": 0.0, "plots": False},
+         "start": {"shape": "circle"}}         # from rest: the particle deforms, remeshes
 
 
 class Clock:

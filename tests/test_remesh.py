@@ -163,7 +163,8 @@ def test_surface_nodes_keep_values_on_each_side():
 # ------------------------------------------------------------------ (c) nothing moving
 def test_remesh_at_rest_keeps_the_shape():
     case = case_from_dict({"particles": [{"center": [8.0, 4.0]}],
-                           "mesh": {"far_size": 1.0, "surface_nodes": 64}})
+                           "mesh": {"far_size": 1.0, "surface_nodes": 64},
+                           "start": {"shape": "circle"}})
     problem = build_problem(case)
     mesh = problem.mesh
     U = fill(problem, mesh.vertices,

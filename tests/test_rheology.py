@@ -22,7 +22,8 @@ def _case(particles, Re=0.0, nodes=24, far=1.0, grading=0.5, t_end=2.0, curved=F
     d = {"flow": {"Re": Re, "Ca": 0.2}, "channel": {"H": 4.0, "L": 8.0},
          "mesh": {"surface_nodes": nodes, "far_size": far, "grading": grading,
                   "curved_surfaces": curved},
-         "solver": solver or {}, "time": {"t_end": t_end, "dt": 0.01, **time}}
+         "solver": solver or {}, "time": {"t_end": t_end, "dt": 0.01, **time},
+         "start": {"shape": "circle"}}          # the bounds below were measured from rest
     if particles:
         d["particles"] = particles
     else:

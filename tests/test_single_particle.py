@@ -15,7 +15,8 @@ def _case(Ca=0.2, Re=0.125, t_end=6.0, law="almansi", **extra):
     d = dict(flow=dict(Re=Re, Ca=Ca, law=law), channel=dict(H=8.0, L=16.0),
              particles=[dict(center=[8.0, 4.0])],
              mesh=dict(surface_nodes=48, far_size=0.5, grading=0.3),
-             time=dict(t_end=t_end, dt=0.01, tol=1e-3), solver=dict(newton_tol=1e-6))
+             time=dict(t_end=t_end, dt=0.01, tol=1e-3), solver=dict(newton_tol=1e-6),
+             start=dict(shape="circle"))     # the start-up from rest is what these test
     for k, v in extra.items():
         d[k].update(v)
     return case_from_dict(d)

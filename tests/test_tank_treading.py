@@ -17,7 +17,7 @@ from almansi.config import CaseError, load_case
 from almansi.geometry.shape import fit_ellipse, polygon_area_centroid
 from almansi.physics.exact import tank_treading, tank_treading_rheology
 from almansi.simulation import Simulation
-from almansi.simulation.initial import node_particles
+from almansi.simulation.initial import node_particles, start_shape
 from tiny import tiny_case
 
 CAS = (0.02, 0.2, 0.5, 1.0, 2.0)
@@ -87,10 +87,11 @@ def write(tmp_path, text):
 
 
 START = "[start]\nshape = 'tank_treading'\n"
+AUTO = dict(start="")
 
 
 def test_a_tank_treading_start_begins_in_the_exact_state(tmp_path):
-    text = tiny_case(0.1).replace("[channel]", "[channel]\ninitial_flow = 'shear'") + START
+    text = tiny_case(0.1, **AUTO) + START
     case = write(tmp_path, text)
     sim = Simulation(case)
     mesh = sim.problem.mesh
@@ -115,7 +116,7 @@ def test_from_the_exact_state_the_shape_hardly_changes(tmp_path):
     """Re = 0, H/d = 4: from a circle D grows from 0 to about 0.2 in the first time unit;
     from the tank-treading state it moves only by the confinement's few per cent."""
     text = (tiny_case(1.0, time="tol = 1e-3", output="interval = 0.25\nplots = false\n"
-                      "fields_interval = 0.0")
+                      "fields_interval = 0.0", start="")
             .replace("Re = 0.125", "Re = 0.0") + START)
     case = write(tmp_path, text)
     sim = Simulation(case)
@@ -129,17 +130,39 @@ def test_from_the_exact_state_the_shape_hardly_changes(tmp_path):
 
 
 def test_what_a_tank_treading_start_refuses(tmp_path):
-    base = tiny_case(0.1)
-    with pytest.raises(CaseError, match="needs channel.initial_flow = 'shear'"):
-        write(tmp_path, base + START)
+    base = tiny_case(0.1, **AUTO)
     osc = base.replace("[channel]", "[channel]\nwall_motion = 'oscillatory'\n"
                        "strain_amplitude = 0.1\nfrequency = 1.0").replace("Re = 0.125", "Re = 0.0")
     with pytest.raises(CaseError, match="steady state of steady shear"):
         write(tmp_path, osc + START)
-    both = base.replace("[channel]", "[channel]\ninitial_flow = 'shear'") + START + \
-        "from_run = 'elsewhere'\n"
     with pytest.raises(CaseError, match="give one"):
-        write(tmp_path, both)
+        write(tmp_path, base + START + "from_run = 'elsewhere'\n")
+
+
+def test_auto_starts_tank_treading_where_it_applies(tmp_path):
+    """The default (auto): tank-treading for steady walls, with the fluid developed and
+    the velocity in equilibrium with the stress (a Stokes step); circles for oscillatory
+    walls, for start.from_run and where the ellipses would clash."""
+    case = write(tmp_path, tiny_case(0.1, **AUTO))
+    assert case.start.shape == "auto" and case.channel.initial_flow == "rest"
+    assert start_shape(case) == ("tank_treading", "the steady state of unbounded shear fits")
+    sim = Simulation(case)
+    mesh, U = sim.problem.mesh, sim.state.U
+    ux = U[mesh.vel_dof]
+    top = np.isclose(mesh.nodes[:, 1], mesh.H)
+    assert ux[top] == pytest.approx(2.0)                  # wall speed 1, H = 4
+    linear = 1.0 * (mesh.nodes[:, 1] - 0.5 * mesh.H)
+    assert np.abs(ux - linear).max() > 0.05               # not the linear shear: Stokes
+    osc = tiny_case(0.1, **AUTO).replace("[channel]", "[channel]\nwall_motion = 'oscillatory'\n"
+                                 "strain_amplitude = 0.1\nfrequency = 1.0").replace(
+        "Re = 0.125", "Re = 0.0")
+    assert start_shape(write(tmp_path, osc))[0] == "circle"
+    cont = tiny_case(0.1, **AUTO) + "[start]\nfrom_run = 'elsewhere'\n"
+    assert start_shape(write(tmp_path, cont)) == ("circle", "the state of start.from_run")
+    clash = (tiny_case(0.1, **AUTO).replace("Ca = 0.2", "Ca = 2.0").replace(
+        "center = [4.0, 2.0]", "center = [3.0, 2.0]") + "[[particles]]\ncenter = [5.0, 2.47]\n")
+    shape, why = start_shape(write(tmp_path, clash))
+    assert shape == "circle" and "particles[0] and particles[1] overlap" in why
 
 
 def test_ellipses_that_overlap_are_refused(tmp_path):
@@ -147,9 +170,9 @@ def test_ellipses_that_overlap_are_refused(tmp_path):
     exactly as tall as the circle (B_yy = 1 in the steady state): two circles a diameter
     apart fit, their ellipses, one along the other's axis, do not."""
     assert tank_treading(2.0)[2][1, 1] == pytest.approx(1.0, rel=1e-12)
-    text = (tiny_case(0.1).replace("Ca = 0.2", "Ca = 2.0").replace("[channel]", "[channel]\n"
-            "initial_flow = 'shear'").replace("center = [4.0, 2.0]", "center = [3.0, 2.0]")
-            + "[[particles]]\ncenter = [5.0, 2.47]\n" + START)
+    text = (tiny_case(0.1, **AUTO).replace("Ca = 0.2", "Ca = 2.0").replace(
+        "center = [4.0, 2.0]", "center = [3.0, 2.0]") + "[[particles]]\ncenter = [5.0, 2.47]\n"
+        + START)
     case = write(tmp_path, text)
     with pytest.raises(CaseError, match="ellipses of particles\\[0\\] and particles\\[1\\]"):
         Simulation(case)

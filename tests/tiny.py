@@ -3,9 +3,10 @@ mesh, so that a run takes a second or two."""
 
 
 def tiny_case(t_end: float, dt: float = 0.01, mesh: str = "", time: str = "",
-              output: str = "") -> str:
+              output: str = "", start: str = "circle") -> str:
     """TOML text of the tiny case; ``mesh``, ``time`` and ``output`` are extra lines of
-    those sections."""
+    those sections; ``start`` its ``start.shape`` (the workflow tests start from circles,
+    the 24 nodes of the case; "" leaves the section out, the default auto)."""
     return f"""
 [flow]
 Re = 0.125
@@ -26,4 +27,4 @@ dt = {dt}
 {time}
 [output]
 {output}
-"""
+""" + (f"[start]\nshape = '{start}'\n" if start else "")

@@ -319,8 +319,6 @@ def extrapolation(case) -> list[str]:
         why.append(f"time.tol = {case.time.tol:g} outside {FIT_TOL[0]:g}-{FIT_TOL[1]:g}")
     if case.channel.wall_motion != "steady" or case.channel.initial_flow != "rest":
         why.append("walls not started impulsively from rest with steady motion")
-    if case.start.shape != "circle":
-        why.append(f"start.shape = {case.start.shape!r} (fitted on runs from circles)")
     if case.mesh.startup_refine != 1.0:
         why.append("a refined start-up (the model is fitted without; it lowers the error)")
     return why

@@ -49,10 +49,6 @@ def check_case(case: Case) -> None:
         if case.channel.wall_motion == "oscillatory":
             raise CaseError(f"{src}: start.shape: 'tank_treading' is the steady state of "
                             "steady shear, not of channel.wall_motion = 'oscillatory'")
-        if case.flow.Re > 0 and case.channel.initial_flow != "shear":
-            raise CaseError(f"{src}: start.shape: 'tank_treading' at Re = {case.flow.Re:g} "
-                            "needs channel.initial_flow = 'shear' (the particles start "
-                            "stressed in the developed flow, not in a fluid at rest)")
     H, L = case.channel.H, case.channel.L
     for i, (x, y) in enumerate(case.output.probes):
         if not (0.0 <= x <= L and 0.0 <= y <= H):

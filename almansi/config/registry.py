@@ -21,7 +21,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "stress trace": ("transported", "constrained"),
     "factor precision": ("single", "double"),
     "initial flow": ("rest", "shear"),
-    "start shape": ("circle", "tank_treading"),
+    "start shape": ("auto", "circle", "tank_treading"),
     "wall motion": ("steady", "stop", "oscillatory"),
     "sweep mode": ("product", "zip"),
     "steady measure": ("range", "mean"),

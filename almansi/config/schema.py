@@ -96,7 +96,8 @@ class ChannelConfig:
     initial_flow: str = field(default="rest", metadata=_rule(
         "rest: the walls start impulsively at t = 0; shear: fluid and unstressed particles "
         "start in the developed shear flow, which at large Re saves the viscous start-up "
-        "time of about Re H^2 / pi^2.", choice="initial flow"))
+        "time of about Re H^2 / pi^2.  Only with circles (start.shape): a tank-treading "
+        "start is in the developed shear.", choice="initial flow"))
     particle_free: bool = field(default=False, metadata=_rule(
         "true: a channel flow without particles (plane Couette start-up, checked against "
         "the exact solution); a case without [[particles]] must say so."))
@@ -340,15 +341,19 @@ class StartConfig:
         "Use it to reach a steady state near one already computed (another Ca, Re or wall "
         "speed; sweeps: continuation = true); the same channel, particles, law and mesh "
         "resolution are required (almansi/simulation/transfer.py).", nonempty=True))
-    shape: str = field(default="circle", metadata=_rule(
-        "circle: the particles start as unstressed circles; tank_treading: each starts in "
-        "the exact steady state of its disc in unbounded shear at its Ca (an ellipse with "
-        "D = Ca/sqrt(1+Ca^2), cos 2 phi = D, its uniform B; almansi.physics.exact."
-        "tank_treading), so that the run only has the confinement's and the neighbours' "
-        "small change left to make.  Use it for steady answers: it skips the impulsive "
-        "start-up and the error it leaves in the solid's memory; keep circle for the "
-        "start-up itself.  Needs channel.initial_flow = 'shear' at Re > 0.",
-        choice="start shape"))
+    shape: str = field(default="auto", metadata=_rule(
+        "auto: tank_treading where it applies (steady walls, also with a stop; no "
+        "start.from_run; every ellipse clear of the walls and of the others by "
+        "mesh.min_gap), else circle (run.log says which and why).  tank_treading: each "
+        "particle starts in the exact steady state of its disc in unbounded shear at its Ca "
+        "(an ellipse with D = Ca/sqrt(1+Ca^2), cos 2 phi = D, and its uniform B; "
+        "almansi.physics.exact.tank_treading), the fluid in the developed shear flow with "
+        "the velocity of a Stokes step: the run has only the confinement's and the "
+        "neighbours' correction to make, and the solid's memory error, which D carries as "
+        "a lasting oscillation, is 3-4x smaller at 128-150 surface nodes than from a circle "
+        "(docs/notes/2026-12-18-tank-treading-start.md).  circle: unstressed circles in "
+        "channel.initial_flow: use it to study the start-up from rest itself (the paper's "
+        "runs) and for oscillatory walls.", choice="start shape"))
 
 
 #: Why each experimental option is one, for the warning it gives when it is changed.

@@ -297,36 +297,76 @@ def case_shapes(case, deformations=None) -> list[ParticleShape]:
     return out
 
 
-def _ellipse_shapes(case, deformations) -> list[ParticleShape]:
-    """:func:`case_shapes` for particles that start as ellipses."""
-    from almansi.errors import CaseError
-    m, c = case.mesh, case.channel
-    fine = [ParticleShape.ellipse(p.center, p.diameter, D, phi, 64 * m.surface_nodes).points
+def _fine_ellipses(case, deformations) -> list[np.ndarray]:
+    """The ellipses as polygons of 8x the surface nodes (the resampling interpolates
+    between them by a spline and the nodes are then put on the exact curve)."""
+    n = 8 * case.mesh.surface_nodes
+    return [ParticleShape.ellipse(p.center, p.diameter, D, phi, n).points
             for p, (D, phi) in zip(case.particles, deformations)]
+
+
+def ellipse_clash(case, deformations) -> str:
+    """Why the particles of ``case`` cannot start as the ellipses of ``deformations``
+    ((D, phi) of each): one comes within ``mesh.min_gap`` diameters of a wall or of
+    another particle (or its periodic image), or they overlap; empty when they fit."""
+    m, c = case.mesh, case.channel
+    fine = _fine_ellipses(case, deformations)
     for i, (p, P) in enumerate(zip(case.particles, fine)):
         gap = min(P[:, 1].min(), c.H - P[:, 1].max())
         if gap < m.min_gap * p.diameter:
-            raise CaseError(f"{case.source}: start.shape: the tank-treading ellipse of "
-                            f"particles[{i}] comes within {gap / p.diameter:.3g} diameters "
-                            f"of a wall, below mesh.min_gap = {m.min_gap:g}")
+            return (f"the tank-treading ellipse of particles[{i}] comes within "
+                    f"{gap / p.diameter:.3g} diameters of a wall, below mesh.min_gap = "
+                    f"{m.min_gap:g}")
     dist = SurfaceDistance(fine, c.L)
     for i, P in enumerate(fine):
         for j in range(dist.n_images):
             kj, s = dist.image(j)
             if kj < i or (kj == i and s == 0):
                 continue
+            if float(np.min(dist.box_distance(P, j))) > m.min_gap * 2 * max(
+                    p.diameter for p in case.particles):
+                continue                       # far apart: no need for the distances
             d = min(case.particles[i].diameter, case.particles[kj].diameter)
             gap = float(np.min(dist.to_polygon(P[::16], kj, s)))
-            inside = _inside(P[::16], dist, kj, s)
-            if inside or gap < m.min_gap * d:
-                raise CaseError(f"{case.source}: start.shape: the tank-treading ellipses of "
-                                f"particles[{i}] and particles[{kj}] overlap or come within "
-                                f"mesh.min_gap = {m.min_gap:g} diameters")
+            if _inside(P[::16], dist, kj, s) or gap < m.min_gap * d:
+                return (f"the tank-treading ellipses of particles[{i}] and particles[{kj}] "
+                        f"overlap or come within mesh.min_gap = {m.min_gap:g} diameters")
+    return ""
+
+
+def _ellipse_shapes(case, deformations) -> list[ParticleShape]:
+    """:func:`case_shapes` for particles that start as ellipses."""
+    from almansi.errors import CaseError
+    m, c = case.mesh, case.channel
+    why = ellipse_clash(case, deformations)
+    if why:
+        raise CaseError(f"{case.source}: start.shape: {why}")
+    fine = _fine_ellipses(case, deformations)
     base = [float(np.sum(np.linalg.norm(np.roll(P, -1, 0) - P, axis=1))) / m.surface_nodes
             for P in fine]
     targets = surface_targets(fine, c.L, c.H, m.gap_elements, base, case.surface_turn_limit())
-    return [ParticleShape(resample_polygon(P, h, n_min=m.surface_nodes))
-            for P, h in zip(fine, targets)]
+    return [ParticleShape(_onto_ellipse(resample_polygon(P, h, n_min=m.surface_nodes),
+                                        p.center, p.diameter, D, phi))
+            for P, h, p, (D, phi) in zip(fine, targets, case.particles, deformations)]
+
+
+def _onto_ellipse(P: np.ndarray, center, diameter: float, D: float, phi: float) -> np.ndarray:
+    """``P (n, 2)`` moved radially onto the ellipse of :meth:`ParticleShape.ellipse`.
+
+    The resampling keeps the area of the fine polygon, the ellipse's, which puts the
+    vertices of the coarse one outside the curve (at 64 nodes its D is then 8e-4 below the
+    ellipse's).  On the curve they are the image under F of points on the circle, as the
+    vertices of a circle start are, so the polygon and the stress inside describe the same
+    deformation of the same undeformed polygon."""
+    k = (1.0 + D) / (1.0 - D)
+    r = 0.5 * diameter
+    a, b = r * np.sqrt(k), r / np.sqrt(k)
+    c, s = np.cos(phi), np.sin(phi)
+    d = P - np.asarray(center, float)
+    x, y = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]        # ellipse frame
+    f = 1.0 / np.sqrt((x / a) ** 2 + (y / b) ** 2)
+    x, y = f * x, f * y
+    return np.asarray(center, float) + np.stack([c * x - s * y, s * x + c * y], axis=1)
 
 
 def _inside(points, dist, k, shift) -> bool:

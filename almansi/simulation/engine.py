@@ -39,7 +39,7 @@ from almansi.simulation import checkpoint
 from almansi.simulation.callbacks import Callback, EveryStep, Moment
 from almansi.simulation.checks import default_checks
 from almansi.simulation import remeshing
-from almansi.simulation.initial import start_deformations, tank_treading_stress
+from almansi.simulation.initial import start_deformations, start_shape, tank_treading_stress
 from almansi.simulation.setup import (build_problem, couette_profile, linear_solver, max_step,
                                       wall_speed_at, wall_strain_at)
 from almansi.solve.newton import NewtonSolver
@@ -65,6 +65,13 @@ STARTUP_TOL_TIME = 0.0
 #: deforms, is taken on the case's mesh.  0: from the start.  A study option
 #: (tools/studies/memory_error.py): a run resumed before it begins is not refined.
 STARTUP_REFINE_FROM = 0.0
+#: The Stokes step that puts the velocity of a tank-treading start at Re > 0 in
+#: equilibrium with the solid stress (:meth:`Simulation._equilibrated`): its velocity
+#: and pressure are those at 1e-3 of a shear time (the stress and the mesh of the step
+#: are not kept); much shorter steps leave Newton's residual in round-off.
+EQUILIBRATE_DT = 1e-3
+#: ... solved to this Newton tolerance at least (the velocity is a start, not a result)
+EQUILIBRATE_NEWTON_TOL = 1e-6
 
 
 class Simulation:
@@ -87,7 +94,9 @@ class Simulation:
     CHECKPOINT_ATTRS = ("dt", "rejected", "newton_iterations", "remeshes", "areas0", "wraps",
                         "startup_pending")
 
-    def __init__(self, case: Case, problem: FlowProblem | None = None):
+    def __init__(self, case: Case, problem: FlowProblem | None = None, fresh: bool = True):
+        """``fresh``: set up the case's initial state (False: a state will be adopted, as
+        by :meth:`restore` and a continued run)."""
         self.case = case
         #: the start-up runs on refined surfaces (mesh.startup_refine) and is not over
         self.startup_pending = case.mesh.startup_refine > 1.0 and problem is None \
@@ -98,6 +107,7 @@ class Simulation:
         if self.startup_waiting:
             self.startup_pending = False
         self.diameters = np.array([p.diameter for p in case.particles])
+        built = problem is None
         if problem is None:
             problem = build_problem(case, case_mesh(self._startup_case(),
                                                     start_deformations(case))
@@ -108,11 +118,17 @@ class Simulation:
         self.stepper = self.make_stepper()
         self.remeshes = 0
         self.state = self.stepper.initial_state()
-        if case.channel.initial_flow == "shear":
+        #: the particles' first shape ("circle" or "tank_treading") and why
+        self.start_shape = start_shape(case, given=None if built else problem.mesh) \
+            if fresh else ("circle", "adopted")
+        treading = self.start_shape[0] == "tank_treading"
+        if case.channel.initial_flow == "shear" or treading:
             self.state = self._sheared(self.state)
-        if case.start.shape == "tank_treading" and case.start.from_run is None:
+        if treading:
             self.state = dataclasses.replace(
                 self.state, U=tank_treading_stress(case, self.problem, self.state.U))
+            if case.flow.Re > 0:
+                self.state = self._equilibrated(self.state)
         mesh = self.problem.mesh
         self.areas0 = [surface_area(mesh, k) for k in range(mesh.n_particles)]
         self.dt = case.time.dt
@@ -160,6 +176,26 @@ class Simulation:
         self.problem.impose(U, 0.0)
         return State(t=state.t, step=state.step, U=U, X=state.X)
 
+    def _equilibrated(self, state: State) -> State:
+        """``state`` with the velocity and pressure in equilibrium with its solid stress:
+        those of a Stokes step (Re = 0) of :data:`EQUILIBRATE_DT` from it, the stress
+        kept.  A stressed particle started in the linear shear flow would otherwise
+        spend its first steps in an impulsive change of the velocity inside it."""
+        stokes = build_problem(dataclasses.replace(
+            self.case, flow=dataclasses.replace(self.case.flow, Re=0.0)), self.problem.mesh)
+        newton = NewtonSolver(linear_solver(self.case), tol=max(self.newton.tol,
+                              EQUILIBRATE_NEWTON_TOL), max_iter=self.newton.max_iter)
+        try:                                          # (the run's own Newton stays fresh)
+            new, _ = self.make_stepper(stokes, newton).step(state, EQUILIBRATE_DT)
+        except StepRejected as exc:
+            log.info("start: the Stokes step of the tank-treading start failed (%s); the "
+                     "velocity starts as the linear shear", exc)
+            return state
+        U = state.U.copy()
+        n = self.problem.stress.offset if self.problem.solid is not None else U.size
+        U[:n] = new.U[:n]                                  # velocity and pressure
+        return dataclasses.replace(state, U=U)
+
     def tolerance_at(self, t: float) -> float:
         """The local error tolerance of a step that starts at ``t`` (the start-up's
         schedule: :data:`STARTUP_TOL_FACTOR`, :data:`STARTUP_TOL_TIME`)."""
@@ -173,10 +209,12 @@ class Simulation:
         if self.case.solver.newton_tol is None:
             self.newton.tol = min(NEWTON_TOL_MAX, NEWTON_TOL_FRACTION * tol)
 
-    def make_stepper(self, problem: FlowProblem | None = None) -> Stepper:
-        """The ALE stepper of the case on ``problem`` (default: the current one)."""
+    def make_stepper(self, problem: FlowProblem | None = None, newton=None) -> Stepper:
+        """The ALE stepper of the case on ``problem`` (default: the current one) with
+        ``newton`` (default: the run's)."""
         c = self.case
-        return Stepper(self.problem if problem is None else problem, self.newton,
+        return Stepper(self.problem if problem is None else problem,
+                       self.newton if newton is None else newton,
                        scheme_name=c.time.scheme, geometry=c.solver.geometry,
                        surface_relax=c.mesh.surface_relax,
                        surface_normals=c.experimental.surface_normals,
@@ -385,7 +423,7 @@ class Simulation:
         mesh = build_mesh(m["vertices"], m["triangles"], m["region"], surfaces,
                           m["L"], m["H"], m["x0"], curved=case.mesh.curved_surfaces,
                           cut=m.get("cut"))
-        sim = cls(case, problem=build_problem(case, mesh))
+        sim = cls(case, problem=build_problem(case, mesh), fresh=False)
         history = deque(parts.history, maxlen=parts.maxlen)
         state = history[parts.index] if parts.index >= 0 else parts.state
         for st in list(history) + [state]:

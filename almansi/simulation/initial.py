@@ -18,18 +18,61 @@ from __future__ import annotations
 
 import numpy as np
 
-from almansi.config import Case
+from almansi.config import Case, CaseError
+from almansi.geometry.meshgen import ellipse_clash
+from almansi.geometry.shape import fit_ellipse
 from almansi.physics.constitutive import law
 from almansi.physics.exact import tank_treading
 
 
-def start_deformations(case: Case):
-    """``[(D, phi)]`` of each particle's first shape (phi in radians), or None for
-    circles (``start.shape = "circle"``)."""
-    if case.start.shape != "tank_treading":
-        return None
+#: a mesh handed to the run whose particle D is off the tank-treading D by more than this
+#: fraction has not been made for a tank-treading start
+MESH_D_MISMATCH = 0.25
+
+
+def start_shape(case: Case, given=None) -> tuple[str, str]:
+    """The shape the particles of ``case`` start in, ``"circle"`` or ``"tank_treading"``,
+    and why (``start.shape = "auto"``: tank-treading unless the walls are oscillatory,
+    the run continues another one, or the ellipses do not fit).  ``given``: the mesh the
+    run starts on when it was not made from the case; the stress must describe its
+    shapes, so circles on it start unstressed.
+
+    Raises
+    ------
+    CaseError : ``start.shape = "tank_treading"`` on a ``given`` mesh of circles.
+    """
+    shape = case.start.shape
+    if given is not None and shape != "circle" and case.particles:
+        D_mesh = [fit_ellipse(given.vertices[s]).D for s in given.surfaces]
+        D_tt = [D for D, _ in _deformations(case)]
+        if any(abs(a - b) > MESH_D_MISMATCH * b for a, b in zip(D_mesh, D_tt)):
+            if shape == "tank_treading":
+                raise CaseError(f"{case.source}: start.shape: 'tank_treading', but the mesh "
+                                "the run was given has the particles' circles")
+            return "circle", "the mesh the run was given has circles"
+    if shape != "auto":
+        return shape, "asked for"
+    if not case.particles:
+        return "circle", "no particles"
+    if case.start.from_run is not None:
+        return "circle", "the state of start.from_run"
+    if case.channel.wall_motion == "oscillatory":
+        return "circle", "oscillatory walls have no steady state"
+    why = ellipse_clash(case, _deformations(case))
+    if why:
+        return "circle", why
+    return "tank_treading", "the steady state of unbounded shear fits"
+
+
+def _deformations(case: Case):
     s = case.channel.wall_speed
     return [tank_treading(case.particle_ca(i) * s)[:2] for i in range(len(case.particles))]
+
+
+def start_deformations(case: Case):
+    """``[(D, phi)]`` of each particle's first shape (phi in radians), or None for
+    circles (:func:`start_shape`)."""
+    return _deformations(case) if start_shape(case)[0] == "tank_treading" else None
 
 
 def node_particles(problem) -> np.ndarray:

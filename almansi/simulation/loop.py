@@ -175,6 +175,8 @@ def run(case: Case, rundir, quiet: bool = False, on_step=None, callbacks=None) -
             with Notice(f"meshing and building the problem ({len(case.particles)} "
                         f"particle(s), {n_nodes:g} surface nodes each)", quiet=quiet):
                 sim = Simulation(case)
+        if case.start.from_run is None:
+            log.info("start: %s (%s)", *sim.start_shape)
         log.info("mesh: %d triangles, %d unknowns", sim.problem.mesh.n_triangles, sim.problem.n)
         return _Run(case, rundir, sim, RunBook(), quiet, resumed=False,
                     callbacks=_user_callbacks(on_step, callbacks)).loop()

@@ -188,7 +188,7 @@ def continued_simulation(case: Case):
     problem = build_problem(case, mesh)
     if src.U.shape != (problem.n,):
         raise CaseError(f"{where}: {CHECKPOINT}: the stored state does not fit its mesh")
-    sim = Simulation(case, problem=problem)
+    sim = Simulation(case, problem=problem, fresh=False)
     factors = stress_factors(old, case)
     U = rescale_stress(problem, src.U, factors)
     problem.impose(U, 0.0)                       # the case's wall velocity at t = 0

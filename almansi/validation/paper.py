@@ -101,7 +101,8 @@ def single_case_table(**sections) -> dict:
          "particles": [{"center": list(PAPER.center), "diameter": PAPER.diameter}],
          "mesh": {"surface_nodes": PAPER.surface_nodes, "far_size": PAPER.far_size,
                   "grading": PAPER.grading},
-         "time": {"t_end": 12.0, "dt": 0.01, "tol": 1e-3}}
+         "time": {"t_end": 12.0, "dt": 0.01, "tol": 1e-3},
+         "start": {"shape": "circle"}}           # the paper starts from rest
     return with_keys(d, **sections)
 
 

@@ -376,7 +376,8 @@ def measure(ca: float, nodes: int, variant: str, t_end: float, wall_cap=None,
     full = len(t) and t[-1] >= 2 * WINDOW
     reasons = Counter(why.split(" ")[0] + " " + why.split(" ")[1] for _, _, why in remesh_steps)
     return dict(
-        ca=ca, nodes=nodes, variant=variant, end=end, message=message,
+        ca=ca, nodes=nodes, variant=variant + (f" + {' '.join(sets)}" if sets else ""),
+        end=end, message=message,
         final_time=float(sim.state.t), t_end=t_end, steps=int(sim.state.step),
         rejected=int(sim.rejected), rejected_by=dict(rej.counts), remeshes=int(sim.remeshes),
         remesh_reasons=dict(reasons),

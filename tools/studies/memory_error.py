@@ -13,6 +13,7 @@ variants that each change one ingredient of the discretization:
 
     python -m tools.studies.memory_error [--nodes 64] [--only NAME ...] [--write]
     python -m tools.studies.memory_error --report      # the stored rows as a markdown table
+    python -m tools.studies.memory_error --only default --stop-times 0.5 2 5 15 [--write]
 
 ``--write`` stores the rows in docs/data/memory_error.json (64 nodes) or
 docs/data/memory_error_<nodes>.json; the table and the reading of it are in
@@ -79,6 +80,8 @@ VARIANTS = {
                             "in the developed shear flow",
                             {"start": {"shape": "tank_treading"},
                              "channel": {"initial_flow": "shear"}}),
+    "tank-treading start, Re=0": ("the tank-treading start in the Stokes limit",
+                                  {"start": {"shape": "tank_treading"}, "flow": {"Re": 0.0}}),
     "Ca 0.5": ("Ca = 0.5 (sharper tips)", {"flow": {"Ca": 0.5}}),
     "Ca 0.5, curved": ("Ca = 0.5 on curved surfaces",
                        {"flow": {"Ca": 0.5}, "mesh": {"curved_surfaces": True}}),
@@ -231,6 +234,22 @@ def one(name: str, nodes: int, work: pathlib.Path) -> dict:
     return row
 
 
+def rest_after(name: str, nodes: int, work: pathlib.Path, stops) -> dict:
+    """``{stop time: rest D}``: the walls of the variant stopped at each of ``stops``,
+    the rest D read 10 time units later."""
+    keys = VARIANTS[name][1]
+    out = {}
+    for stop in stops:
+        d = case_table(nodes, keys, stop, stop + 10.0)
+        folder = work / f"{name.replace(' ', '_').replace(',', '').replace(':', '')}_stop{stop:g}"
+        run(case_from_dict(d, source="memory_error"), RunDirectory.create(folder, force=True),
+            quiet=True)
+        out[f"{stop:g}"] = float(read_timeseries(folder)["p0_D"][-1])
+        print(f"{name:>22}: walls stopped at t = {stop:g}: rest D {out[f'{stop:g}']:.3e}",
+              flush=True)
+    return out
+
+
 def commit() -> str:
     """The commit of the code that runs (with ``+`` if its tree has changes)."""
     src = pathlib.Path(engine.__file__).resolve().parents[2]
@@ -311,6 +330,9 @@ def main(argv=None):
     ap.add_argument("--tag", default="", help="store in memory_error_<nodes>_<tag>.json")
     ap.add_argument("--workers", type=int, default=1, help="variants run in parallel")
     ap.add_argument("--report", action="store_true", help="print the stored rows as a table")
+    ap.add_argument("--stop-times", type=float, nargs="+", default=None,
+                    help="only the rest runs, the walls stopped at each of these times "
+                         "(rest D 10 time units later; stored as rest_D_by_stop)")
     a = ap.parse_args(argv)
     path = record_path(a.nodes, a.tag)
     if a.report:
@@ -318,6 +340,16 @@ def main(argv=None):
         return
     work = pathlib.Path(a.workdir or tempfile.mkdtemp(prefix="almansi_memory_"))
     names = a.only or list(VARIANTS)
+    if a.stop_times:
+        for name in names:
+            by_stop = rest_after(name, a.nodes, work, a.stop_times)
+            if a.write:
+                stored = json.loads(path.read_text()) if path.exists() else {"rows": []}
+                row = next((r for r in stored["rows"] if r["variant"] == name),
+                           {"variant": name, "changes": VARIANTS[name][0]})
+                row["rest_D_by_stop"] = dict(row.get("rest_D_by_stop", {}), **by_stop)
+                store(path, a.nodes, a.tag, row)
+        return
     if a.workers <= 1:
         rows = (one(name, a.nodes, work) for name in names)
     else:
