@@ -65,6 +65,12 @@ STARTUP_TOL_TIME = 0.0
 #: deforms, is taken on the case's mesh.  0: from the start.  A study option
 #: (tools/studies/memory_error.py): a run resumed before it begins is not refined.
 STARTUP_REFINE_FROM = 0.0
+#: Whether a tank-treading start at Re > 0 takes its velocity and pressure from a Stokes
+#: step (:meth:`Simulation._equilibrated`) instead of the linear shear.  Off: at Ca = 0.2,
+#: Re = 0.125 the lasting oscillation of D was 8.8e-5 with it against 4.0e-5 without at
+#: 150 surface nodes, 8.6e-5 against 6.3e-5 at 128 (2.2e-4 against 3.6e-4 at 64;
+#: docs/notes/2026-12-18-tank-treading-start.md).
+EQUILIBRATE = False
 #: The Stokes step that puts the velocity of a tank-treading start at Re > 0 in
 #: equilibrium with the solid stress (:meth:`Simulation._equilibrated`): its velocity
 #: and pressure are those at 1e-3 of a shear time (the stress and the mesh of the step
@@ -127,7 +133,7 @@ class Simulation:
         if treading:
             self.state = dataclasses.replace(
                 self.state, U=tank_treading_stress(case, self.problem, self.state.U))
-            if case.flow.Re > 0:
+            if case.flow.Re > 0 and EQUILIBRATE:
                 self.state = self._equilibrated(self.state)
         mesh = self.problem.mesh
         self.areas0 = [surface_area(mesh, k) for k in range(mesh.n_particles)]

@@ -16,7 +16,8 @@ the stress tests, depends on where the window falls in the period; the fit does 
     python -m tools.studies.tank_treading_start --report
 
 ``--write`` merges the rows into docs/data/tank_treading_start.json (keyed by shape,
-nodes and Re).
+nodes and Re).  The shape ``tank_treading+stokes`` is the tank-treading start with its
+velocity from a Stokes step (almansi.simulation.engine.EQUILIBRATE, off by default).
 """
 from __future__ import annotations
 
@@ -57,7 +58,12 @@ def oscillation(t: np.ndarray, D: np.ndarray, t0: float = FROM, T: float = PERIO
 
 
 def one(spec: str, work: str) -> dict:
+    """One row; ``spec`` is shape:nodes:Re, the shape ``tank_treading+stokes`` for the
+    tank-treading start with the velocity of a Stokes step (engine.EQUILIBRATE)."""
+    from almansi.simulation import engine
     shape, nodes, Re = spec.split(":")
+    engine.EQUILIBRATE = shape.endswith("+stokes")
+    label, shape = shape, shape.split("+")[0]
     d = scaled_case_table(int(nodes), T_END, interval=0.25)
     d["flow"]["Re"] = float(Re)
     d["start"] = {"shape": shape}
@@ -69,7 +75,7 @@ def one(spec: str, work: str) -> dict:
     fits = oscillation(ts["time"], ts["p0_D"])
     amp = [f[2] for f in fits]
     mean = float(np.mean([f[1] for f in fits]))
-    return dict(shape=shape, nodes=int(nodes), Re=float(Re), status=summary.get("status"),
+    return dict(shape=label, nodes=int(nodes), Re=float(Re), status=summary.get("status"),
                 steps=int(summary.get("steps", 0)), D=mean, amplitude=float(np.mean(amp)),
                 amplitude_first=amp[0], amplitude_last=amp[-1], phase=fits[0][3],
                 lasting_range_rel=2 * float(np.mean(amp)) / mean,
