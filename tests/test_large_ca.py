@@ -120,7 +120,7 @@ def test_ca1_at_48_nodes_stops_remeshing_once_the_shape_is_steady():
     graded targets it remeshed at every step from t = 7.1 (a fresh mesh under the angle
     bound) with steps of 1e-3, 24 remeshes by t = 7."""
     d = with_keys(scaled_case_table(48, 8.0), flow={"Ca": 1.0},
-                  solver={"stress_trace": "constrained"})
+                  solver={"stress_trace": "constrained"}, start={"shape": "circle"})
     sim = Simulation(case_from_dict(d, source="test"))
     sim.advance_to(4.5)
     early = sim.remeshes
@@ -203,7 +203,7 @@ def ca15_48(speedup: float) -> dict:
     from almansi.geometry import ale
     if speedup not in _CA15:
         d = with_keys(scaled_case_table(48, 5.0), flow={"Ca": 1.5},
-                      solver={"stress_trace": "constrained"})
+                      solver={"stress_trace": "constrained"}, start={"shape": "circle"})
         old = ale.RELAX_SPEEDUP
         try:
             ale.RELAX_SPEEDUP = speedup

@@ -139,20 +139,23 @@ def test_what_a_tank_treading_start_refuses(tmp_path):
         write(tmp_path, base + START + "from_run = 'elsewhere'\n")
 
 
-def test_auto_starts_tank_treading_where_it_applies(tmp_path):
-    """The default (auto): tank-treading for steady walls, with the fluid developed and
-    the velocity in equilibrium with the stress (a Stokes step); circles for oscillatory
-    walls, for start.from_run and where the ellipses would clash."""
+def test_auto_starts_tank_treading_where_it_applies(tmp_path, monkeypatch):
+    """The default (auto): tank-treading for steady walls, with the fluid in the developed
+    shear (with engine.EQUILIBRATE, the velocity of a Stokes step instead); circles for
+    oscillatory walls, for start.from_run and where the ellipses would clash."""
+    from almansi.simulation import engine
     case = write(tmp_path, tiny_case(0.1, **AUTO))
     assert case.start.shape == "auto" and case.channel.initial_flow == "rest"
     assert start_shape(case) == ("tank_treading", "the steady state of unbounded shear fits")
-    sim = Simulation(case)
-    mesh, U = sim.problem.mesh, sim.state.U
-    ux = U[mesh.vel_dof]
-    top = np.isclose(mesh.nodes[:, 1], mesh.H)
-    assert ux[top] == pytest.approx(2.0)                  # wall speed 1, H = 4
-    linear = 1.0 * (mesh.nodes[:, 1] - 0.5 * mesh.H)
-    assert np.abs(ux - linear).max() > 0.05               # not the linear shear: Stokes
+    for equilibrate in (False, True):
+        monkeypatch.setattr(engine, "EQUILIBRATE", equilibrate)
+        sim = Simulation(case)
+        mesh, U = sim.problem.mesh, sim.state.U
+        ux = U[mesh.vel_dof]
+        top = np.isclose(mesh.nodes[:, 1], mesh.H)
+        assert ux[top] == pytest.approx(2.0)              # wall speed 1, H = 4
+        off = np.abs(ux - (mesh.nodes[:, 1] - 0.5 * mesh.H)).max()
+        assert (off > 0.05) if equilibrate else (off < 1e-14)
     osc = tiny_case(0.1, **AUTO).replace("[channel]", "[channel]\nwall_motion = 'oscillatory'\n"
                                  "strain_amplitude = 0.1\nfrequency = 1.0").replace(
         "Re = 0.125", "Re = 0.0")
