@@ -69,8 +69,9 @@ def test_a_large_ca_runs_through_its_start_up(tmp_path):
     admissible by construction (the constrained trace) and the graded tip spacing it
     runs through its start-up (D overshoots to about 0.75 near t = 4 and swings back; it
     is not steady by t = 4), with finite outputs and the area kept.  Before them it
-    stopped with a SolverFailure near t = 2.6."""
-    case = case_from_dict(case_table(4.0, flow={"Ca": 1.0}))
+    stopped with a SolverFailure near t = 2.6.  From circles: the start-up is the
+    subject."""
+    case = case_from_dict(case_table(4.0, flow={"Ca": 1.0}, start={"shape": "circle"}))
     out = tmp_path / "run"
     run(case, RunDirectory.create(out), quiet=True)    # a SolverFailure fails the test
     summary = json.loads((out / "summary.json").read_text())

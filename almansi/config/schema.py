@@ -350,8 +350,8 @@ class StartConfig:
         "almansi.physics.exact.tank_treading), the fluid in the developed shear flow with "
         "the velocity of a Stokes step: the run has only the confinement's and the "
         "neighbours' correction to make, and the solid's memory error, which D carries as "
-        "a lasting oscillation, is 3-4x smaller at 128-150 surface nodes than from a circle "
-        "(docs/notes/2026-12-18-tank-treading-start.md).  circle: unstressed circles in "
+        "a lasting oscillation, is 4x smaller at 150 surface nodes than from a circle "
+        "(0.036% of D at Ca = 0.2; docs/notes/2026-12-18-tank-treading-start.md).  circle: unstressed circles in "
         "channel.initial_flow: use it to study the start-up from rest itself (the paper's "
         "runs) and for oscillatory walls.", choice="start shape"))
 
