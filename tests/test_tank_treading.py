@@ -179,3 +179,17 @@ def test_ellipses_that_overlap_are_refused(tmp_path):
     case = write(tmp_path, text)
     with pytest.raises(CaseError, match="ellipses of particles\\[0\\] and particles\\[1\\]"):
         Simulation(case)
+
+
+@pytest.mark.slow
+def test_the_tank_treading_start_leaves_a_smaller_memory_error(tmp_path):
+    """Re = 0, 64 surface nodes, Ca = 0.2 to t = 30: the lasting oscillation of D (the
+    solid's memory error) from the tank-treading start against that from a circle,
+    measured 1.55e-4 against 4.01e-4 (docs/data/tank_treading_start.json); the mean D
+    the same to the memory error's share (measured 1.0e-4 apart)."""
+    from tools.studies.tank_treading_start import one
+    circle = one("circle:64:0", str(tmp_path))
+    treading = one("tank_treading:64:0", str(tmp_path))
+    assert circle["status"] == treading["status"] == "completed"
+    assert treading["amplitude"] < 0.5 * circle["amplitude"]
+    assert treading["D"] == pytest.approx(circle["D"], rel=2e-4)
