@@ -67,9 +67,9 @@ STARTUP_TOL_TIME = 0.0
 STARTUP_REFINE_FROM = 0.0
 #: Whether a tank-treading start at Re > 0 takes its velocity and pressure from a Stokes
 #: step (:meth:`Simulation._equilibrated`) instead of the linear shear.  Off: at Ca = 0.2,
-#: Re = 0.125 the lasting oscillation of D was 8.8e-5 with it against 4.0e-5 without at
-#: 150 surface nodes, 8.6e-5 against 6.3e-5 at 128 (2.2e-4 against 3.6e-4 at 64;
-#: docs/notes/2026-12-18-tank-treading-start.md).
+#: Re = 0.125 the lasting oscillation of D was 8.8e-5 with it against 3.6e-5 without at
+#: 150 surface nodes, the paper's resolution (at 128: 8.6e-5 against 1.38e-4; at 64:
+#: 2.2e-4 against 2.9e-4; docs/notes/2026-12-18-tank-treading-start.md).
 EQUILIBRATE = False
 #: The Stokes step that puts the velocity of a tank-treading start at Re > 0 in
 #: equilibrium with the solid stress (:meth:`Simulation._equilibrated`): its velocity
