@@ -1,4 +1,6 @@
-"""Exact solutions of plane Couette flow in the channel 0 < y < H (walls at -/+ sH/2).
+"""Exact solutions: plane Couette flow in the channel 0 < y < H (walls at -/+ sH/2), and
+the steady tank-treading state of a neo-Hookean disc in unbounded shear
+(:func:`tank_treading`, :func:`tank_treading_rheology`).
 
 Steady:   u = s (y - H/2).
 Start-up from rest (walls started impulsively at t = 0), Re u_t = u_yy:
