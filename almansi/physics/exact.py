@@ -2,8 +2,8 @@
 the steady tank-treading state of a neo-Hookean disc in unbounded shear
 (:func:`tank_treading`, :func:`tank_treading_rheology`).
 
-Steady:   u = s (y - H/2).
-Start-up from rest (walls started impulsively at t = 0), Re u_t = u_yy:
+Couette, steady:   u = s (y - H/2).
+Couette, start-up from rest (walls started impulsively at t = 0), Re u_t = u_yy:
 
     u(y, t) = s (y - H/2) + sum_{n even} (2 s H / (n pi)) sin(n pi y / H)
                                          exp(-n^2 pi^2 t / (Re H^2)).
