@@ -29,7 +29,8 @@ import triangle as tr
 
 from almansi.errors import MeshError  # noqa: F401 (almansi.geometry.meshgen.MeshError)
 from almansi.geometry import cut as cutlib
-from almansi.geometry.gaps import SurfaceDistance, gap_size, surface_targets
+from almansi.geometry.gaps import (SurfaceDistance, gap_size, polygon_overlap,
+                                  surface_targets, thinnest_gaps)
 from almansi.geometry.mesh import Mesh, build_mesh, signed_areas
 from almansi.geometry.resample import resample_polygon, spacing_needs_resample
 
@@ -45,6 +46,14 @@ SIDE_GAP = 1.0
 #: The first periodic cut is moved off x = 0 when a particle comes closer to it than
 #: this many (smallest) diameters.
 CUT_CLEARANCE_AT_START = 0.05
+
+
+def ellipse_axes(diameter: float, D: float) -> tuple[float, float]:
+    """Semi-axes (a, b) of the ellipse with the area of the circle of ``diameter`` and
+    deformation ``D`` = (a - b)/(a + b): the circle stretched by sqrt((1 + D)/(1 - D))."""
+    k = (1.0 + D) / (1.0 - D)
+    r = 0.5 * diameter
+    return r * np.sqrt(k), r / np.sqrt(k)
 
 
 @dataclass(frozen=True)
@@ -64,10 +73,9 @@ class ParticleShape:
         """``n`` points (equal steps of the parameter) on the ellipse of the circle's area
         with deformation ``D`` = (a - b)/(a + b) and its major axis at ``phi`` (radians)
         from the x axis: the circle stretched by sqrt(k) = sqrt((1 + D)/(1 - D))."""
-        k = (1.0 + D) / (1.0 - D)
+        a, b = ellipse_axes(diameter, D)
         th = 2 * np.pi * np.arange(n) / n
-        r = 0.5 * diameter
-        x, y = r * np.sqrt(k) * np.cos(th), r / np.sqrt(k) * np.sin(th)
+        x, y = a * np.cos(th), b * np.sin(th)
         c, s = np.cos(phi), np.sin(phi)
         return ParticleShape(np.stack([center[0] + c * x - s * y,
                                        center[1] + s * x + c * y], axis=1))
@@ -269,10 +277,7 @@ def case_shapes(case, deformations=None) -> list[ParticleShape]:
     as many nodes, equidistributed in arc length, refined where the surface bends by more
     than ``case.surface_turn_limit()`` per node and into gaps.
 
-    Raises
-    ------
-    CaseError : an ellipse reaches within ``mesh.min_gap`` diameters of a wall or of
-        another particle.
+    Whether the ellipses fit is :func:`ellipse_clash`'s to say, before.
     """
     m = case.mesh
     if deformations is not None:
@@ -307,40 +312,31 @@ def _fine_ellipses(case, deformations) -> list[np.ndarray]:
 
 def ellipse_clash(case, deformations) -> str:
     """Why the particles of ``case`` cannot start as the ellipses of ``deformations``
-    ((D, phi) of each): one comes within ``mesh.min_gap`` diameters of a wall or of
-    another particle (or its periodic image), or they overlap; empty when they fit."""
+    ((D, phi) of each): one comes within ``mesh.min_gap`` diameters of a wall, of another
+    particle or of its own periodic image, or two overlap; empty when they fit."""
     m, c = case.mesh, case.channel
     fine = _fine_ellipses(case, deformations)
-    for i, (p, P) in enumerate(zip(case.particles, fine)):
-        gap = min(P[:, 1].min(), c.H - P[:, 1].max())
-        if gap < m.min_gap * p.diameter:
-            return (f"the tank-treading ellipse of particles[{i}] comes within "
-                    f"{gap / p.diameter:.3g} diameters of a wall, below mesh.min_gap = "
-                    f"{m.min_gap:g}")
-    dist = SurfaceDistance(fine, c.L)
+    d = [p.diameter for p in case.particles]
     for i, P in enumerate(fine):
-        for j in range(dist.n_images):
-            kj, s = dist.image(j)
-            if kj < i or (kj == i and s == 0):
-                continue
-            if float(np.min(dist.box_distance(P, j))) > m.min_gap * 2 * max(
-                    p.diameter for p in case.particles):
-                continue                       # far apart: no need for the distances
-            d = min(case.particles[i].diameter, case.particles[kj].diameter)
-            gap = float(np.min(dist.to_polygon(P[::16], kj, s)))
-            if _inside(P[::16], dist, kj, s) or gap < m.min_gap * d:
-                return (f"the tank-treading ellipses of particles[{i}] and particles[{kj}] "
-                        f"overlap or come within mesh.min_gap = {m.min_gap:g} diameters")
+        if np.ptp(P[:, 0]) + m.min_gap * d[i] > c.L:
+            return (f"the tank-treading ellipse of particles[{i}] reaches its periodic image "
+                    f"(channel.L = {c.L:g})")
+    for g in thinnest_gaps(fine, c.L, c.H):
+        if g.kind == "wall" and g.width < m.min_gap * d[g.a]:
+            return (f"the tank-treading ellipse of particles[{g.a}] comes within "
+                    f"{g.width / d[g.a]:.3g} diameters of a wall, below mesh.min_gap = "
+                    f"{m.min_gap:g}")
+        if g.kind == "particle" and (g.width < m.min_gap * min(d[g.a], d[g.b])
+                                     or polygon_overlap(fine[g.a], fine[g.b], c.L)
+                                     or polygon_overlap(fine[g.b], fine[g.a], c.L)):
+            return (f"the tank-treading ellipses of particles[{g.a}] and particles[{g.b}] "
+                    f"overlap or come within mesh.min_gap = {m.min_gap:g} diameters")
     return ""
 
 
 def _ellipse_shapes(case, deformations) -> list[ParticleShape]:
     """:func:`case_shapes` for particles that start as ellipses."""
-    from almansi.errors import CaseError
     m, c = case.mesh, case.channel
-    why = ellipse_clash(case, deformations)
-    if why:
-        raise CaseError(f"{case.source}: start.shape: {why}")
     fine = _fine_ellipses(case, deformations)
     base = [float(np.sum(np.linalg.norm(np.roll(P, -1, 0) - P, axis=1))) / m.surface_nodes
             for P in fine]
@@ -358,22 +354,13 @@ def _onto_ellipse(P: np.ndarray, center, diameter: float, D: float, phi: float) 
     ellipse's).  On the curve they are the image under F of points on the circle, as the
     vertices of a circle start are, so the polygon and the stress inside describe the same
     deformation of the same undeformed polygon."""
-    k = (1.0 + D) / (1.0 - D)
-    r = 0.5 * diameter
-    a, b = r * np.sqrt(k), r / np.sqrt(k)
+    a, b = ellipse_axes(diameter, D)
     c, s = np.cos(phi), np.sin(phi)
     d = P - np.asarray(center, float)
     x, y = c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]        # ellipse frame
     f = 1.0 / np.sqrt((x / a) ** 2 + (y / b) ** 2)
     x, y = f * x, f * y
     return np.asarray(center, float) + np.stack([c * x - s * y, s * x + c * y], axis=1)
-
-
-def _inside(points, dist, k, shift) -> bool:
-    """Whether any of ``points`` lies inside image ``shift`` of surface ``k``."""
-    from matplotlib.path import Path
-    P = dist.polygons[k] + np.array([shift * dist.L, 0.0])
-    return bool(Path(P).contains_points(points).any())
 
 
 def initial_cut(case, shapes=None):

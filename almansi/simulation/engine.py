@@ -114,19 +114,19 @@ class Simulation:
             self.startup_pending = False
         self.diameters = np.array([p.diameter for p in case.particles])
         built = problem is None
+        #: the particles' first shape ("circle" or "tank_treading") and why
+        self.start_shape = start_shape(case, given=None if built else problem.mesh) \
+            if fresh else ("circle", "adopted")
         if problem is None:
-            problem = build_problem(case, case_mesh(self._startup_case(),
-                                                    start_deformations(case))
-                                    if self.startup_pending else None)
+            problem = build_problem(case, case_mesh(
+                self._startup_case() if self.startup_pending else case,
+                start_deformations(case, self.start_shape[0])))
         self.problem = problem
         self.newton = NewtonSolver(linear_solver(case), tol=case.newton_tolerance(),
                                    max_iter=case.solver.newton_max_iter)
         self.stepper = self.make_stepper()
         self.remeshes = 0
         self.state = self.stepper.initial_state()
-        #: the particles' first shape ("circle" or "tank_treading") and why
-        self.start_shape = start_shape(case, given=None if built else problem.mesh) \
-            if fresh else ("circle", "adopted")
         treading = self.start_shape[0] == "tank_treading"
         if case.channel.initial_flow == "shear" or treading:
             self.state = self._sheared(self.state)

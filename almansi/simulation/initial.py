@@ -39,7 +39,8 @@ def start_shape(case: Case, given=None) -> tuple[str, str]:
 
     Raises
     ------
-    CaseError : ``start.shape = "tank_treading"`` on a ``given`` mesh of circles.
+    CaseError : ``start.shape = "tank_treading"`` on a ``given`` mesh of circles, or where
+        the ellipses clash (:func:`~almansi.geometry.meshgen.ellipse_clash`).
     """
     shape = case.start.shape
     if given is not None and shape != "circle" and case.particles:
@@ -50,7 +51,12 @@ def start_shape(case: Case, given=None) -> tuple[str, str]:
                 raise CaseError(f"{case.source}: start.shape: 'tank_treading', but the mesh "
                                 "the run was given has the particles' circles")
             return "circle", "the mesh the run was given has circles"
-    if shape != "auto":
+    if shape == "circle":
+        return shape, "asked for"
+    if shape == "tank_treading":
+        why = ellipse_clash(case, _deformations(case)) if case.particles else ""
+        if why:
+            raise CaseError(f"{case.source}: start.shape: {why}")
         return shape, "asked for"
     if not case.particles:
         return "circle", "no particles"
@@ -69,10 +75,11 @@ def _deformations(case: Case):
     return [tank_treading(case.particle_ca(i) * s)[:2] for i in range(len(case.particles))]
 
 
-def start_deformations(case: Case):
+def start_deformations(case: Case, shape: str | None = None):
     """``[(D, phi)]`` of each particle's first shape (phi in radians), or None for
-    circles (:func:`start_shape`)."""
-    return _deformations(case) if start_shape(case)[0] == "tank_treading" else None
+    circles; ``shape`` the start already decided (default: :func:`start_shape`'s)."""
+    shape = start_shape(case)[0] if shape is None else shape
+    return _deformations(case) if shape == "tank_treading" else None
 
 
 def node_particles(problem) -> np.ndarray:
