@@ -56,5 +56,6 @@ class StepRejected(RuntimeError):
 
 class MeshError(ValueError):
     """A geometry that cannot be meshed as asked (a particle across a wall or the
-    periodic cut, no room for any periodic cut); at a remesh it stops the run as a
-    :class:`SolverFailure`."""
+    periodic cut, no room for any periodic cut, a surface whose edges the mesher could
+    not keep); at a remesh it stops the run as a :class:`SolverFailure` (after one more
+    try with every surface redistributed, :func:`almansi.simulation.remeshing.remesh_now`)."""

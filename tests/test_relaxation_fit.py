@@ -32,3 +32,23 @@ def test_a_flat_oscillating_record_has_no_relaxation():
     fit = criteria.relaxation_fit(t, D, 30.0)
     assert not criteria.relaxes(fit, t[-1] - 30.0)
     assert abs(criteria.drift(t, D, 30.0)) < 1e-3
+
+
+def test_the_re_verdict_passes_a_relaxation_and_fails_lasting_swings():
+    """The re stress test's criterion: a run that settles by the viscous relaxation, with
+    a residual of a few 1e-4, passes; one whose D swings by 3% about the same relaxation
+    (as a solid whose memory fails does) does not, nor does a run that stopped."""
+    t = np.arange(0.0, 100.0, 0.25)
+    settling = 0.55 + 0.03 * np.exp(-(t - 30.0) / 56.0) + 3e-4 * np.sin(2 * np.pi * t / 6.5)
+    swinging = settling + 0.008 * np.sin(2 * np.pi * t / 13.0)
+    good = criteria.re_residual(t, settling)
+    bad = criteria.re_residual(t, swinging)
+    assert good["limit"] == pytest.approx(0.55, abs=1e-3)
+    assert good["tau"] == pytest.approx(56.0, rel=0.1)
+    assert good["residual_range"] < 2 * 3e-4 / 0.55 * 1.05
+    assert bad["residual_range"] > 0.02
+    assert criteria.re_verdict(True, "completed", good["residual_range"])
+    assert not criteria.re_verdict(True, "completed", bad["residual_range"])
+    assert not criteria.re_verdict(True, "failed", good["residual_range"])
+    # a record that ends before the fit has ten time units is no verdict
+    assert np.isnan(criteria.re_residual(t[t < 35.0], settling[t < 35.0])["residual_range"])

@@ -363,3 +363,38 @@ def test_needs_remesh_flags_a_large_area_change(loc_mesh):
     assert flag and "4-fold" in reason
     assert not needs_remesh(squeezed, **only_area, max_area_change=5.0)[0]
     assert not needs_remesh(squeezed, **only_area, max_area_change=0.0)[0]
+
+
+# ------------------------------------------------------------------ a failed remesh
+def test_a_remesh_the_mesher_cannot_make_is_retried_then_stops_cleanly(monkeypatch):
+    """When `triangle` cannot keep a surface's edges (MeshError; seen at Re = 100 when a
+    sharpening tip crowded its nodes), the remesh is made again with every surface
+    redistributed; when that fails too the run stops with a SolverFailure, its state
+    the last good one, instead of crashing."""
+    from almansi.errors import MeshError, SolverFailure
+    from almansi.simulation import Simulation, remeshing
+
+    case = case_from_dict({"particles": [{"center": [8.0, 4.0]}],
+                           "mesh": {"far_size": 1.0, "surface_nodes": 32},
+                           "start": {"shape": "circle"}})
+    sim = Simulation(case)
+    real = remeshing._new_mesh
+    calls = []
+
+    def first_fails(s, resample_all):
+        calls.append(resample_all)
+        if len(calls) == 1:
+            raise MeshError("surface 0 is not a loop of mesh edges (4 edges missing)")
+        return real(s, resample_all)
+    monkeypatch.setattr(remeshing, "_new_mesh", first_fails)
+    sim.remesh_now("forced")
+    assert calls == [False, True] and sim.remeshes == 1
+    assert "every surface redistributed after a failed remesh" in sim.last_remesh_reason
+
+    def always_fails(s, resample_all):
+        raise MeshError("surface 0 is not a loop of mesh edges (4 edges missing)")
+    monkeypatch.setattr(remeshing, "_new_mesh", always_fails)
+    before = sim.state
+    with pytest.raises(SolverFailure, match="the remesh at t = 0 failed: surface 0"):
+        sim.remesh_now("forced")
+    assert sim.state is before and sim.remeshes == 1

@@ -74,6 +74,38 @@ def test_a_run_is_clean_only_when_completed_or_stopped_with_its_state_and_no_nan
     assert not criteria.is_clean("failed", "failed", "step size below", False, [])
     assert not criteria.is_clean("crashed", "", "ValueError: x", False, [])
     assert not criteria.is_clean("completed", "completed", "", False, ["shapes/shape_1.csv"])
+    # stopped from outside (a wall-clock cap, a kill): clean unless it wrote a NaN
+    assert criteria.is_clean("stopped", "completed", "wall cap of 5 s at t = 1", False, [])
+    assert criteria.is_clean("stopped", "", "no summary.json", False, [])
+    assert not criteria.is_clean("stopped", "", "", False, ["timeseries.csv:p0_D"])
+
+
+def test_a_wall_cap_stops_a_run_that_is_then_read_back_the_same(tmp_path):
+    """run_table's wall cap ends a run early, written and resumable; outcome_of reads
+    the same outcome from the directory, and a killed run (no summary.json) from its
+    last row."""
+    import tomllib
+
+    from almansi.validation.runs import outcome_of, run_table
+    from tests.tiny import tiny_case
+
+    d = tomllib.loads(tiny_case(5.0, output="interval = 0.01\nplots = false"))
+    out = tmp_path / "run"
+    o = run_table(d, out, "tiny", wall_cap=1e-9)      # stops after its first step
+    assert o.status == "stopped" and o.clean and o.final_time < 0.1
+    assert o.message.startswith("wall cap of 1e-09 s at t = ")
+    assert (out / "checkpoint.npz").exists()
+    again = outcome_of(out, "tiny", 5.0)
+    assert (again.status, again.message, again.steps) == (o.status, o.message, o.steps)
+    # a run killed at t = 0.05 of its 5: no summary.json, the rows it wrote
+    run_table(tomllib.loads(tiny_case(0.05, output="interval = 0.01\nplots = false")),
+              out, "tiny")
+    (out / "summary.json").unlink()
+    killed = outcome_of(out, "tiny", 5.0)
+    assert killed.status == "stopped" and killed.clean
+    assert killed.message == "no summary.json: stopped from outside"
+    assert killed.steps == int(killed.series["step"][-1]) >= 2
+    assert killed.final_time == pytest.approx(0.05)
 
 
 # ---------------------------------------------------------------------- the docs' tables

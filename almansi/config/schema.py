@@ -174,7 +174,7 @@ class MeshConfig:
         "Least number of elements across a narrow gap between particles or to a wall "
         "(0: no gap refinement).", ge=0.0))
     surface_max_turn: float = field(default=10.0, metadata=_rule(
-        "Refine surface nodes, down to a quarter of the base spacing, where the polygon "
+        "Refine surface nodes, down to an eighth of the base spacing, where the polygon "
         "turns by more than this at a node (degrees; at least 1.5 x 360 / surface_nodes; "
         "0: off); lets Ca = 0.65 reach tank-treading at 64 nodes and changes the steady D "
         "of the Ca sweep at 150 nodes by at most 0.06% (docs/stability.md).", ge=0.0))
@@ -347,8 +347,8 @@ class StartConfig:
         "mesh.min_gap), else circle (run.log says which and why).  tank_treading: each "
         "particle starts in the exact steady state of its disc in unbounded shear at its Ca "
         "(an ellipse with D = Ca/sqrt(1+Ca^2), cos 2 phi = D, and its uniform B; "
-        "almansi.physics.exact.tank_treading), the fluid in the developed shear flow with "
-        "the velocity of a Stokes step: the run has only the confinement's and the "
+        "almansi.physics.exact.tank_treading), the fluid in the developed linear shear "
+        "flow: the run has only the confinement's and the "
         "neighbours' correction to make, and the solid's memory error, which D carries as "
         "a lasting oscillation, is 4x smaller at 150 surface nodes than from a circle "
         "(0.036% of D at Ca = 0.2; docs/notes/2026-12-18-tank-treading-start.md).  circle: unstressed circles in "

@@ -25,6 +25,7 @@ import numpy as np
 
 from almansi.geometry import cut as _cut
 from almansi.geometry.curved import surface_midpoints
+from almansi.errors import MeshError
 from almansi.fem.elements import P2_EDGES
 
 
@@ -168,7 +169,7 @@ def build_mesh(vertices, triangles, region, surfaces, L, H, x0=0.0, curved=False
         skey = np.minimum(a, b) * n_v + np.maximum(a, b)
         pos = np.minimum(np.searchsorted(ekey, skey), ekey.size - 1)
         if np.any(ekey[pos] != skey):
-            raise ValueError(f"surface {k} is not a loop of mesh edges "
+            raise MeshError(f"surface {k} is not a loop of mesh edges "
                              f"({np.count_nonzero(ekey[pos] != skey)} edges missing)")
         surface_mid.append(n_v + pos)
     wall_bottom = np.flatnonzero(np.abs(nodes[:, 1]) < tol)

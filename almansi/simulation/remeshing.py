@@ -20,7 +20,7 @@ from collections import deque
 
 import numpy as np
 
-from almansi.errors import SolverFailure
+from almansi.errors import MeshError, SolverFailure
 from almansi.geometry import cut as cutlib
 from almansi.geometry.gaps import surface_targets
 from almansi.geometry.mesh import signed_areas
@@ -113,17 +113,30 @@ def winding_clearance(sim) -> float:
 def remesh_now(sim, reason: str = "forced", resample_all: bool = False) -> None:
     """Remesh ``sim`` from its current surfaces (moving the periodic cut and
     redistributing surface nodes where needed, or, with ``resample_all``, on every
-    surface) and project every kept time level onto the new mesh."""
-    m = sim.case.mesh
+    surface) and project every kept time level onto the new mesh.
+
+    Raises
+    ------
+    SolverFailure
+        When no mesh can be made around the surfaces, also with every surface
+        redistributed (the state is the last good one: the run stops cleanly)."""
     old_triangles = sim.problem.mesh.n_triangles
-    mesh = sim.stepper.mesh_at(sim.state)
-    plan = plan_remesh(mesh, base_spacing=sim.base_spacing, gap_elements=m.gap_elements,
-                       cut_clearance=CUT_KEEP * sim.diameters.min(),
-                       max_turn=sim.case.surface_turn_limit(),
-                       resample_all=resample_all, winding_clearance=winding_clearance(sim))
-    new_mesh = remesh(sim.problem.mesh, sim.state.X, far_size=m.far_size,
-                      grading=m.grading, wall_size=m.wall_size, plan=plan,
-                      gap_elements=m.gap_elements)
+    try:
+        plan, new_mesh = _new_mesh(sim, resample_all)
+    except MeshError as exc:
+        if resample_all:
+            raise SolverFailure(f"the remesh at t = {sim.state.t:.6g} failed: {exc}") from None
+        # a degenerate stretch of a surface (nodes crowded into a sharpening tip) can
+        # leave `triangle` unable to keep every surface edge: once more with every
+        # surface redistributed at its target spacing
+        log.info("remesh at t = %.6g failed (%s); again with every surface redistributed",
+                 sim.state.t, exc)
+        try:
+            plan, new_mesh = _new_mesh(sim, True)
+        except MeshError as exc2:
+            raise SolverFailure(f"the remesh at t = {sim.state.t:.6g} failed: {exc2} "
+                                f"(and first: {exc})") from None
+        reason += "; every surface redistributed after a failed remesh"
     new_problem = build_problem(sim.case, new_mesh)
     proj = Projector(sim.problem, sim.state.X, new_problem, plan)
     new_stepper = sim.make_stepper(new_problem)
@@ -142,6 +155,19 @@ def remesh_now(sim, reason: str = "forced", resample_all: bool = False) -> None:
     sim.last_remesh_reason = reason
     log.info("remesh %d at t = %.6g (step %d): %s; %d -> %d triangles", sim.remeshes,
              state.t, state.step, reason, old_triangles, new_mesh.n_triangles)
+
+
+def _new_mesh(sim, resample_all: bool):
+    """The plan and the new mesh around the current surfaces of ``sim``."""
+    m = sim.case.mesh
+    mesh = sim.stepper.mesh_at(sim.state)
+    plan = plan_remesh(mesh, base_spacing=sim.base_spacing, gap_elements=m.gap_elements,
+                       cut_clearance=CUT_KEEP * sim.diameters.min(),
+                       max_turn=sim.case.surface_turn_limit(),
+                       resample_all=resample_all, winding_clearance=winding_clearance(sim))
+    return plan, remesh(sim.problem.mesh, sim.state.X, far_size=m.far_size,
+                        grading=m.grading, wall_size=m.wall_size, plan=plan,
+                        gap_elements=m.gap_elements)
 
 
 def project_levels(st: State, proj: Projector) -> State:

@@ -4,9 +4,10 @@ finite-Re runs.
 How a run ended, as every criterion uses it:
 
 * clean: no NaN or inf in ``timeseries.csv``, the shape files or the particle figures of
-  ``summary.json``, and the run either completed or stopped with a SolverFailure: summary
-  status "failed", a message, and ``last_good_state.npz`` saved (an exception of any
-  other kind is a crash);
+  ``summary.json``, and the run either completed, or stopped with a SolverFailure
+  (summary status "failed", a message, and ``last_good_state.npz`` saved), or was
+  stopped from outside before its end (a wall-clock cap, an interrupt); an exception of
+  any other kind is a crash;
 * steady: completed, and D varied by less than :data:`STEADY_TOL` (1e-3) of its mean
   over the last :data:`STEADY_WINDOW` (5) time units;
 * periodic: completed, not steady, and the second half of the run holds at least three
@@ -19,7 +20,10 @@ The tests' criteria (tools/validate/stress):
 
 * ca: every run clean, at least one Ca steady, every Ca up to the largest steady one
   steady; beyond it any clean end (:func:`ca_verdict`);
-* re: every run clean, and steady, periodic or stopped with a SolverFailure;
+* re: every run clean and completed to its end time, and what is left of D once the
+  fitted viscous relaxation is taken out (:func:`relaxation_fit`, over t >=
+  :data:`RE_FIT_FROM`) varies by less than :data:`RE_RESIDUAL_TOL` (1%) of D_inf over
+  every 5 time units (:func:`re_verdict`);
 * dt: every run clean; adaptive runs complete with D within :data:`DT_TOL` (0.5%) of
   the reference's, fixed-step runs the same or stopped with a SolverFailure;
 * gap: the gap comes down to :data:`GAP_REACH` d or less, no overlap, clean, and either
@@ -45,6 +49,13 @@ STEADY_TOL, STEADY_WINDOW = 1e-3, 5.0
 #: periodicity: at least PERIODIC_MAXIMA maxima of D in the second half, whose values
 #: agree within PERIODIC_PEAK_SPREAD of D and whose spacings within PERIODIC_SPACING_SPREAD
 PERIODIC_MAXIMA, PERIODIC_PEAK_SPREAD, PERIODIC_SPACING_SPREAD = 3, 0.01, 0.1
+#: re test: the fit of the viscous relaxation starts at RE_FIT_FROM; what it leaves of D
+#: must vary by less than RE_RESIDUAL_TOL of D_inf over every 5 time units.  At Re >= 20
+#: the channel flow settles by viscous diffusion with a time constant of 1.5-1.8 Re
+#: (docs/notes/2026-12-16-re50-relaxation.md), so no run of 100 shear times is steady
+#: to STEADY_TOL; 1% separates that relaxation (its residual: 0.24% at Re = 50, 150
+#: nodes) from the lasting swings of a solid whose memory fails (2.7-8.4%).
+RE_FIT_FROM, RE_RESIDUAL_TOL = 30.0, 1e-2
 #: dt test: D of every accurate run within DT_TOL of the reference's
 DT_TOL = 5e-3
 #: gap test: the gap to reach (diameters), the triangles that must lie across it
@@ -63,8 +74,9 @@ def is_clean(status: str, summary_status: str, message: str, last_good_saved: bo
     Parameters
     ----------
     status : str
-        How the call ended: ``"completed"``, ``"failed"`` (a SolverFailure) or
-        ``"crashed"`` (any other exception).
+        How the call ended: ``"completed"``, ``"failed"`` (a SolverFailure),
+        ``"crashed"`` (any other exception) or ``"stopped"`` (before its end, from
+        outside: a wall-clock cap or an interrupt).
     summary_status : str
         The status in the run's ``summary.json`` (``""`` without one).
     message : str
@@ -75,8 +87,11 @@ def is_clean(status: str, summary_status: str, message: str, last_good_saved: bo
         The outputs that hold a NaN or inf.
     """
     done = status == summary_status == "completed"
-    stopped = status == summary_status == "failed" and bool(message) and last_good_saved
-    return (done or stopped) and not nonfinite
+    failed = status == summary_status == "failed" and bool(message) and last_good_saved
+    # stopped from outside before its end (a wall-clock cap, an interrupt): no verdict
+    # on the method, but its outputs must be finite
+    stopped = status == "stopped"
+    return (done or failed or stopped) and not nonfinite
 
 
 def window(t: np.ndarray, y: np.ndarray, width: float) -> np.ndarray:
@@ -167,9 +182,27 @@ def ca_verdict(rows: list) -> tuple[bool, float | None]:
     return largest is not None and all(r["ok"] for r in rows), largest
 
 
-def re_ok(clean: bool, outcome: str) -> bool:
-    """A row of the re test: clean, and steady, periodic or stopped with a SolverFailure."""
-    return bool(clean and outcome in ("steady", "periodic", "failed"))
+RE_CRITERION = ("every run clean and completed to t = {t_end:g}, and D, once the fitted "
+                "viscous relaxation D_inf + A exp(-(t - {t0:g}) / tau) is taken out, varies "
+                "by less than {tol:g} of D_inf over every 5 time units after t = {t0:g}")
+
+
+def re_residual(t: np.ndarray, D: np.ndarray, t_from: float = RE_FIT_FROM) -> dict:
+    """The relaxation fit of a finite-Re record and the largest range of what it leaves
+    over 5 time units (``residual_range``, relative to D_inf); NaN figures when the
+    record ends before ``t_from + 10``."""
+    if len(t) == 0 or t[-1] < t_from + 10.0:
+        return dict(limit=math.nan, tau=math.nan, residual_range=math.nan)
+    fit = relaxation_fit(t, D, t_from)
+    return dict(limit=fit["limit"], tau=fit["tau"] if relaxes(fit, t[-1] - t_from)
+                else math.nan,
+                residual_range=float(residual_ranges(t, D, fit, t_from).max()))
+
+
+def re_verdict(clean: bool, status: str, residual_range: float) -> bool:
+    """A row of the re test: clean, completed, and the residual range below
+    :data:`RE_RESIDUAL_TOL`."""
+    return bool(clean and status == "completed" and residual_range < RE_RESIDUAL_TOL)
 
 
 def dt_ok(clean: bool, status: str, adaptive: bool, D_rel_diff: float) -> bool:

@@ -2,7 +2,9 @@
 
 :func:`run_table` runs a case table into a run directory and returns an
 :class:`Outcome` (status, summary figures, the outputs holding a NaN or inf, the time
-series); a SolverFailure is an outcome, and so is any other exception (a crash).
+series); a SolverFailure is an outcome, and so is any other exception (a crash), and so
+is a run stopped before its end by a wall-clock cap.  :func:`outcome_of` reads the
+outcome of a run directory made earlier (also one interrupted from outside).
 :func:`run_or_resume` runs a case, or continues the checkpoint of an earlier run of it.
 :func:`integrate` and :func:`sample_rows` drive a :class:`~almansi.simulation.Simulation`
 directly, sampling its diagnostics row at fixed times.
@@ -38,7 +40,7 @@ class Outcome:
     """How one run ended, with its time series (not stored)."""
 
     label: str
-    status: str                 # completed | failed | crashed
+    status: str                 # completed | failed | crashed | stopped
     summary_status: str         # the status in summary.json ("" if there is none)
     message: str
     final_time: float
@@ -97,7 +99,7 @@ def nonfinite_outputs(out: pathlib.Path) -> list[str]:
 
 
 def run_table(d: dict, out: pathlib.Path, label: str, settings=(), on_step=None,
-              source: str = "validation") -> Outcome:
+              source: str = "validation", wall_cap: float | None = None) -> Outcome:
     """Run case table ``d`` into ``out`` and say how it ended.
 
     Parameters
@@ -114,33 +116,69 @@ def run_table(d: dict, out: pathlib.Path, label: str, settings=(), on_step=None,
         Called with the simulation after every step attempt.
     source : str
         Where the case comes from, for its error messages.
+    wall_cap : float, optional
+        Wall-clock seconds after which the run is stopped at the end of a step (status
+        ``stopped``, its summary and checkpoint written: ``almansi resume`` continues
+        it).
     """
     if settings:
         d = apply_overrides(copy.deepcopy(d), list(settings))
     case = case_from_dict(d, source=f"{source}:{label}")
     t0 = time.perf_counter()
-    status, message = "completed", ""
+
+    def watch(sim):
+        if on_step is not None:
+            on_step(sim)
+        if wall_cap and time.perf_counter() - t0 > wall_cap and not sim.stop_message:
+            sim.request_stop(f"wall cap of {wall_cap:g} s at t = {sim.state.t:.6g}")
+    status, message = None, ""
     try:
-        run(case, RunDirectory.create(out, force=True), quiet=True, on_step=on_step)
+        run(case, RunDirectory.create(out, force=True), quiet=True,
+            on_step=watch if (on_step is not None or wall_cap) else None)
     except SolverFailure as exc:
         status, message = "failed", str(exc)
     except Exception as exc:                     # a crash: exactly what must not happen
         status, message = "crashed", f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+    return outcome_of(out, label, case.time.t_end, status, message,
+                      time.perf_counter() - t0)
+
+
+def outcome_of(out: pathlib.Path, label: str, t_end: float, status: str | None = None,
+               message: str = "", wall_seconds: float = math.nan) -> Outcome:
+    """The outcome of the run in directory ``out`` (to ``t_end``).
+
+    ``status`` and ``message`` are those of the call that ran it (:func:`run_table`);
+    without them they are read from its summary.json: ``completed`` or ``failed`` as
+    written there, ``stopped`` for a run that ended before ``t_end`` without failing
+    (a wall-clock cap, a callback's stop, an interrupt) or left no summary (killed).
+    """
     summary = json.loads((out / "summary.json").read_text()) \
         if (out / "summary.json").exists() and status != "crashed" else {}
     series = read_timeseries(out) if (out / "timeseries.csv").exists() else {}
     times = series.get("time", np.zeros(0))
     final_time = summary.get("final_time", float(times[-1]) if len(times) else 0.0)
+    if status is None:
+        status = summary.get("status", "stopped")
+        message = summary.get("message", "no summary.json: stopped from outside")
+        if status == "failed":
+            message = short(message)
+    if status in ("completed", "interrupted") and final_time < t_end - 1e-9 * max(1.0, t_end):
+        status = "stopped"
+        message = summary.get("message", message)
     p0 = (summary.get("particles") or [{}])[0]
+    # without a summary (a run killed from outside) the counts of its last row
+    last = {k: v[-1] for k, v in series.items()} if len(times) and not summary else {}
     return Outcome(label=label, status=status, summary_status=summary.get("status", ""),
                    message=message, final_time=final_time,
-                   t_end=case.time.t_end, steps=summary.get("steps", -1),
-                   rejected=summary.get("rejected_steps", -1),
-                   remeshes=summary.get("remeshes", -1),
-                   wall_seconds=summary.get("wall_seconds", time.perf_counter() - t0),
+                   t_end=t_end, steps=int(summary.get("steps", last.get("step", -1))),
+                   rejected=int(summary.get("rejected_steps", last.get("rejected_steps", -1))),
+                   remeshes=int(summary.get("remeshes", last.get("remeshes", -1))),
+                   wall_seconds=float(summary.get("wall_seconds",
+                                                  last.get("wall_seconds", wall_seconds))),
                    nonfinite=nonfinite_outputs(out),
                    last_good_saved=(out / "last_good_state.npz").exists(),
-                   final_D=p0.get("D", math.nan), final_phi=p0.get("phi", math.nan),
+                   final_D=p0.get("D", last.get("p0_D", math.nan)),
+                   final_phi=p0.get("phi", last.get("p0_phi", math.nan)),
                    series=series)
 
 

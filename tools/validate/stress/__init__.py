@@ -23,6 +23,12 @@ tagged record goes to ``docs/data/stress_<test>_<NAME>.json``, beside the untagg
 that the report shows (``--tag`` alone: the default settings, e.g. at another
 ``--nodes``).
 
+``--wall-cap SECONDS`` stops each run after that much wall-clock time (the row says
+so; a stopped run is clean but not completed, so the tests that ask for completion fail
+on it); ``--from-runs`` judges the run directories already in ``--workdir`` instead of
+running them (figures from kept runs, also from ones stopped from outside: those count
+as stopped at their last output).
+
 ``--nodes N`` sets the surface nodes of each particle, the element sizes scaled with it as
 in almansi.validation.paper.mesh_keys; ``--workdir DIR`` keeps the run directories
 (default: a new temporary folder); ``--quick`` shortens every end time and, unless ``--nodes`` is given,
@@ -53,10 +59,16 @@ The tests, what each measures and its criterion:
     in any clean way (completed unsteady, or stopped with a SolverFailure and its
     message).  ``--workers N`` runs N of the cases at a time.
 ``re``
-    Re = 50 and 100 at Ca = 0.2, starting in the developed shear flow, to t = 30.  PASS:
-    every run clean, and steady, periodic or stopped with a SolverFailure.  (Records
-    made while the transported trace of the stress was the default ran it first and
-    ``solver.stress_trace = "constrained"`` where it failed; their rows say which.)
+    Re = 50 and 100 at Ca = 0.2, starting in the developed shear flow, to t = 100.  The
+    channel flow settles by viscous diffusion with a time constant of 1.5-1.8 Re
+    (docs/notes/2026-12-16-re50-relaxation.md), so D is fitted over t >= 30 with
+    D_inf + A exp(-(t - 30) / tau) and the test judges what is left.  PASS: every run
+    clean and completed, and that residual varies by less than 1% of D_inf over every
+    5 time units (almansi.validation.criteria.re_verdict).  ``--workers 2`` runs both
+    at once.  (Records made before 2026-12-25 ran to t = 30 under a steady-or-periodic
+    criterion; those made while the transported trace of the stress was the default
+    ran it first and ``solver.stress_trace = "constrained"`` where it failed; their
+    rows say which.)
 ``dt``
     First step time.dt = 0.01, 0.03, 0.1 (1x, 3x, 10x the default), adaptive on and off,
     to t = 10: the steady D (its mean over the last 6 time units, about half a

@@ -33,8 +33,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
                     help="change every case of the test (needs --tag)")
     ap.add_argument("--tag", default=None, help="name of the record made with --set")
+    ap.add_argument("--wall-cap", type=float, default=None, metavar="SECONDS",
+                    help="stop each run after this many wall-clock seconds (it counts as "
+                         "not completed; its checkpoint is kept)")
+    ap.add_argument("--from-runs", action="store_true",
+                    help="judge the runs already in --workdir instead of running them "
+                         "(the test's figures from kept run directories, also ones "
+                         "stopped from outside)")
     ap.add_argument("--workers", type=int, default=1,
-                    help="ca: run this many cases at a time (one process each)")
+                    help="ca, re: run this many cases at a time (one process each)")
     return ap
 
 
@@ -51,6 +58,8 @@ def main(argv=None) -> int:
         return 0 if update_page(DOC, report.render, a.write) else 1
     a.nodes = a.nodes or (QUICK_NODES if a.quick else 64)
     a.times = QUICK if a.quick else FULL
+    if a.from_runs and a.workdir is None:
+        ap.error("--from-runs reads the runs of --workdir DIR")
     if a.workdir is None:
         a.workdir = tempfile.mkdtemp(prefix="almansi_stress_")
     print(f"runs in {a.workdir}", flush=True)

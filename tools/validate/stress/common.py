@@ -9,7 +9,7 @@ import pathlib
 from almansi import __version__
 from almansi.config import Case, apply_overrides
 from almansi.validation import paper
-from almansi.validation.runs import Outcome, run_table
+from almansi.validation.runs import Outcome, outcome_of, run_table
 
 ROOT = pathlib.Path(__file__).resolve().parents[3]
 DATA = ROOT / "docs" / "data"
@@ -22,10 +22,10 @@ TESTS = ("ca", "re", "dt", "gap", "long", "perturb")
 DT_DEFAULT = 0.01
 
 #: end times and windows of the full tests, and of --quick (a check, not a result)
-FULL = dict(ca=30.0, re=30.0, dt=10.0, dt_window=6.0, gap_pair=5.0, gap_wall=2.0,
+FULL = dict(ca=30.0, re=100.0, re_fit_from=30.0, dt=10.0, dt_window=6.0, gap_pair=5.0, gap_wall=2.0,
             long=200.0, long_window=150.0, long_mean=10.0, perturb=10.0,
             perturb_window=6.0, steady_window=5.0)
-QUICK = dict(ca=4.0, re=2.0, dt=2.0, dt_window=0.5, gap_pair=0.2, gap_wall=0.1,
+QUICK = dict(ca=4.0, re=2.0, re_fit_from=1.0, dt=2.0, dt_window=0.5, gap_pair=0.2, gap_wall=0.1,
              long=8.0, long_window=6.0, long_mean=1.0, perturb=2.0,
              perturb_window=0.5, steady_window=1.0)
 #: the surface nodes of a --quick run unless --nodes says otherwise
@@ -45,8 +45,13 @@ def base_case(nodes: int, t_end: float, interval: float = 0.5) -> dict:
 
 
 def run_case(a, d: dict, out: pathlib.Path, label: str, on_step=None) -> Outcome:
-    """Run case table ``d`` with the test's ``--set`` items into ``out``."""
-    return run_table(d, out, label, a.settings, on_step=on_step, source="stress")
+    """Run case table ``d`` with the test's ``--set`` items into ``out``, stopped after
+    ``--wall-cap`` seconds if given; with ``--from-runs``, read how the run already in
+    ``out`` ended instead."""
+    if getattr(a, "from_runs", False):
+        return outcome_of(out, label, d["time"]["t_end"])
+    return run_table(d, out, label, a.settings, on_step=on_step, source="stress",
+                     wall_cap=getattr(a, "wall_cap", None))
 
 
 def workdir(a, name: str) -> pathlib.Path:
@@ -58,6 +63,8 @@ def record(name: str, a, criterion: str, passed: bool, rows: list, **extra) -> d
     command = f"{COMMAND} {name} --nodes {a.nodes}" + (" --quick" if a.quick else "")
     if name == "gap" and getattr(a, "configs", None):
         command += " --configs " + " ".join(a.configs)
+    if getattr(a, "wall_cap", None):
+        command += f" --wall-cap {a.wall_cap:g}"
     command += "".join(f" --set {s}" for s in a.settings) + (f" --tag {a.tag}" if a.tag else "")
     mesh = apply_overrides({"mesh": paper.mesh_keys(a.nodes)},
                            [s for s in a.settings if s.startswith("mesh.")])["mesh"]

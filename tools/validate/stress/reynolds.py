@@ -1,10 +1,16 @@
 """The re test: Re = 50 and 100 at Ca = 0.2 from the developed shear flow, with the
-default settings (criterion: almansi.validation.criteria.re_ok).  The records made
-while the transported trace was the default ran it first and the constrained trace
-where it failed; their rows say which trace each used."""
+default settings, to t = 100 (criterion: almansi.validation.criteria.re_verdict).
+
+At these Re the channel flow settles by viscous diffusion over times of order Re, so the
+test judges what D does once that relaxation is fitted and taken out, not whether D is
+steady.  Records made while the transported trace was the default, to t = 30 under the
+steady-or-periodic criterion, ran it first and the constrained trace where it failed;
+their rows say which trace each used."""
 from __future__ import annotations
 
+import concurrent.futures
 import math
+import multiprocessing
 
 from almansi.validation import criteria
 from almansi.validation.paper import with_keys
@@ -13,28 +19,38 @@ from tools.validate.stress.common import base_case, record, run_case, show, trac
 RE_VALUES = (50.0, 100.0)
 
 
+def row(Re: float, a) -> dict:
+    """Run the test's case at one Re and return its row."""
+    T = a.times
+    d = with_keys(base_case(a.nodes, T["re"], interval=0.25), flow={"Re": Re},
+                  channel={"initial_flow": "shear"})
+    o = run_case(a, d, workdir(a, "re") / f"re{Re:g}", f"Re={Re:g}")
+    t, D = o.series.get("time"), o.series.get("p0_D")
+    kind = criteria.classify(o.status, o.nonfinite, t, D, T["steady_window"])
+    done = o.status == "completed" and o.has_rows
+    fit = criteria.re_residual(t, D, T["re_fit_from"]) if done else \
+        dict(limit=math.nan, tau=math.nan, residual_range=math.nan)
+    r = dict(Re=Re, stress_trace=trace_of(a), outcome=kind,
+             ok=criteria.re_verdict(o.clean, o.status, fit["residual_range"]),
+             D=o.final_D, phi=o.final_phi, D_inf=fit["limit"], tau_D=fit["tau"],
+             residual_range=fit["residual_range"],
+             D_range_rel=criteria.relative_range(t, D, T["steady_window"]) if done
+             else math.nan) | o.figures()
+    show(r, ("Re", "outcome", "final_time", "D", "D_inf", "tau_D", "residual_range",
+             "steps", "rejected", "remeshes", "wall_seconds", "message"))
+    return r
+
+
 def check(a) -> dict:
     T = a.times
-    rows = []
-    trace = trace_of(a)
-    for Re in RE_VALUES:
-        d = with_keys(base_case(a.nodes, T["re"], interval=0.25), flow={"Re": Re},
-                      channel={"initial_flow": "shear"})
-        o = run_case(a, d, workdir(a, "re") / f"re{Re:g}", f"Re={Re:g}")
-        t, D = o.series.get("time"), o.series.get("p0_D")
-        kind = criteria.classify(o.status, o.nonfinite, t, D, T["steady_window"])
-        done = o.status == "completed" and o.has_rows
-        per = criteria.periodicity(t, D) if o.status == "completed" else None
-        r = dict(Re=Re, stress_trace=trace, outcome=kind, ok=criteria.re_ok(o.clean, kind),
-                 D=o.final_D, phi=o.final_phi,
-                 D_range_rel=criteria.relative_range(t, D, T["steady_window"]) if done
-                 else math.nan,
-                 period=per["period"] if per else math.nan) | o.figures()
-        rows.append(r)
-        show(r, ("Re", "stress_trace", "outcome", "final_time", "D", "phi",
-                 "D_range_rel", "steps", "rejected", "wall_seconds", "message"))
-    return record("re", a, "every run clean, and steady (D range over the last "
-                  f"{T['steady_window']:g} time units < {criteria.STEADY_TOL:g} relative), "
-                  "periodic (maxima of D in the second half of the run within 1% of D and "
-                  "their spacings within 10%) or stopped with a SolverFailure",
+    if a.workers > 1:
+        with concurrent.futures.ProcessPoolExecutor(
+                min(a.workers, len(RE_VALUES)),
+                mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(row, Re, a) for Re in RE_VALUES]
+            rows = [f.result() for f in futures]
+    else:
+        rows = [row(Re, a) for Re in RE_VALUES]
+    return record("re", a, criteria.RE_CRITERION.format(
+                      t_end=T["re"], t0=T["re_fit_from"], tol=criteria.RE_RESIDUAL_TOL),
                   all(r["ok"] for r in rows), rows, t_end=T["re"])
