@@ -106,6 +106,12 @@ def test_a_wall_cap_stops_a_run_that_is_then_read_back_the_same(tmp_path):
     assert killed.message == "no summary.json: stopped from outside"
     assert killed.steps == int(killed.series["step"][-1]) >= 2
     assert killed.final_time == pytest.approx(0.05)
+    # a run that ends before its t_end at its steady state has completed
+    steady = run_table(tomllib.loads(tiny_case(
+        5.0, time="steady_tol = 0.9\nsteady_window = 0.03",
+        output="interval = 0.01\nplots = false")), out, "tiny")
+    assert steady.final_time < 1.0 and steady.message.startswith("steady state at t = ")
+    assert steady.status == outcome_of(out, "tiny", 5.0).status == "completed"
 
 
 # ---------------------------------------------------------------------- the docs' tables

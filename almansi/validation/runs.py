@@ -26,6 +26,7 @@ from almansi.errors import SolverFailure
 from almansi.io.results import shape_files
 from almansi.io.rundir import RunDirectory, read_timeseries
 from almansi.simulation import Simulation, resume, run
+from almansi.simulation.steady import STEADY_MESSAGE
 from almansi.validation.criteria import is_clean
 
 
@@ -150,7 +151,8 @@ def outcome_of(out: pathlib.Path, label: str, t_end: float, status: str | None =
     ``status`` and ``message`` are those of the call that ran it (:func:`run_table`);
     without them they are read from its summary.json: ``completed`` or ``failed`` as
     written there, ``stopped`` for a run that ended before ``t_end`` without failing
-    (a wall-clock cap, a callback's stop, an interrupt) or left no summary (killed).
+    and not at its steady state (a wall-clock cap, a callback's stop, an interrupt) or
+    left no summary (killed).
     """
     summary = json.loads((out / "summary.json").read_text()) \
         if (out / "summary.json").exists() and status != "crashed" else {}
@@ -162,8 +164,10 @@ def outcome_of(out: pathlib.Path, label: str, t_end: float, status: str | None =
         message = summary.get("message", "no summary.json: stopped from outside")
         if status == "failed":
             message = short(message)
-    if status in ("completed", "interrupted") and final_time < t_end - 1e-9 * max(1.0, t_end):
-        status = "stopped"
+    early = final_time < t_end - 1e-9 * max(1.0, t_end)
+    if status in ("completed", "interrupted") and early \
+            and not summary.get("message", "").startswith(STEADY_MESSAGE):
+        status = "stopped"                    # (a steady stop is a completed run)
         message = summary.get("message", message)
     p0 = (summary.get("particles") or [{}])[0]
     # without a summary (a run killed from outside) the counts of its last row
