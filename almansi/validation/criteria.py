@@ -53,8 +53,9 @@ PERIODIC_MAXIMA, PERIODIC_PEAK_SPREAD, PERIODIC_SPACING_SPREAD = 3, 0.01, 0.1
 #: must vary by less than RE_RESIDUAL_TOL of D_inf over every 5 time units.  At Re >= 20
 #: the channel flow settles by viscous diffusion with a time constant of 1.5-1.8 Re
 #: (docs/notes/2026-12-16-re50-relaxation.md), so no run of 100 shear times is steady
-#: to STEADY_TOL; 1% separates that relaxation (its residual: 0.24% at Re = 50, 150
-#: nodes) from the lasting swings of a solid whose memory fails (2.7-8.4%).
+#: to STEADY_TOL; 1% separates that relaxation (what it leaves varies by 0.24-0.55% over
+#: 5 time units at Re = 50, 150 nodes, refined start-up; docs/data/re_relaxation.json)
+#: from the lasting swings of a solid whose memory fails (2.7-8.4% at 64-150 nodes).
 RE_FIT_FROM, RE_RESIDUAL_TOL = 30.0, 1e-2
 #: dt test: D of every accurate run within DT_TOL of the reference's
 DT_TOL = 5e-3

@@ -22,11 +22,11 @@ TESTS = ("ca", "re", "dt", "gap", "long", "perturb")
 DT_DEFAULT = 0.01
 
 #: end times and windows of the full tests, and of --quick (a check, not a result)
-FULL = dict(ca=30.0, re=100.0, re_fit_from=30.0, dt=10.0, dt_window=6.0, gap_pair=5.0, gap_wall=2.0,
-            long=200.0, long_window=150.0, long_mean=10.0, perturb=10.0,
+FULL = dict(ca=30.0, re=100.0, re_fit_from=30.0, dt=10.0, dt_window=6.0, gap_pair=5.0,
+            gap_wall=2.0, long=200.0, long_window=150.0, long_mean=10.0, perturb=10.0,
             perturb_window=6.0, steady_window=5.0)
-QUICK = dict(ca=4.0, re=2.0, re_fit_from=1.0, dt=2.0, dt_window=0.5, gap_pair=0.2, gap_wall=0.1,
-             long=8.0, long_window=6.0, long_mean=1.0, perturb=2.0,
+QUICK = dict(ca=4.0, re=2.0, re_fit_from=1.0, dt=2.0, dt_window=0.5, gap_pair=0.2,
+             gap_wall=0.1, long=8.0, long_window=6.0, long_mean=1.0, perturb=2.0,
              perturb_window=0.5, steady_window=1.0)
 #: the surface nodes of a --quick run unless --nodes says otherwise
 QUICK_NODES = 32
