@@ -28,13 +28,13 @@ import time
 from almansi.config import apply_overrides, case_from_dict
 from almansi.simulation import Simulation
 from almansi.validation.paper import scaled_case_table, with_keys
+from tools.validate.stress import reynolds
 
 
 def table(scene: str, nodes: int, t_end: float, ca: float) -> dict:
-    d = scaled_case_table(nodes, t_end, 0.25)
     if scene == "re100":
-        return with_keys(d, flow={"Re": 100.0}, channel={"initial_flow": "shear"})
-    return with_keys(d, flow={"Ca": ca})
+        return reynolds.case_table(100.0, nodes, t_end)
+    return with_keys(scaled_case_table(nodes, t_end, 0.25), flow={"Ca": ca})
 
 
 def run(scene: str, nodes: int, t_end: float, ca: float, sets, wall_cap: float | None,

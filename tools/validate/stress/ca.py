@@ -2,15 +2,13 @@
 ones do (criterion: almansi.validation.criteria.ca_verdict)."""
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import multiprocessing
 
 import numpy as np
 
 from almansi.validation import criteria
 from almansi.validation.paper import with_keys
-from tools.validate.stress.common import base_case, record, run_case, show, workdir
+from tools.validate.stress.common import base_case, record, rows_of, run_case, show, workdir
 
 CA_VALUES = (0.02, 0.1, 0.2, 0.3, 0.5, 0.65, 0.8, 1.0)
 
@@ -37,16 +35,8 @@ def row(ca: float, a) -> dict:
 
 def check(a) -> dict:
     T = a.times
-    if a.workers > 1:
-        # the longest runs first (the largest Ca that still completes, about 0.6), so
-        # that the short ones fill the pool at the end
-        order = sorted(CA_VALUES, key=lambda c: abs(c - 0.6))
-        with concurrent.futures.ProcessPoolExecutor(
-                a.workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = {ca: pool.submit(row, ca, a) for ca in order}
-            rows = [futures[ca].result() for ca in CA_VALUES]
-    else:
-        rows = [row(ca, a) for ca in CA_VALUES]
+    # the longest runs first (the largest Ca that still completes, about 0.6)
+    rows = rows_of(row, CA_VALUES, a, first=sorted(CA_VALUES, key=lambda c: abs(c - 0.6)))
     passed, largest = criteria.ca_verdict(rows)
     beyond = [dict(Ca=r["Ca"], outcome=r["outcome"], final_time=r["final_time"],
                    message=r["message"]) for r in rows if largest is None or r["Ca"] > largest]

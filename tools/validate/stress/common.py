@@ -2,8 +2,10 @@
 test's ``--set`` items, and the stored record of a test."""
 from __future__ import annotations
 
+import concurrent.futures
 import datetime
 import json
+import multiprocessing
 import pathlib
 
 from almansi import __version__
@@ -52,6 +54,19 @@ def run_case(a, d: dict, out: pathlib.Path, label: str, on_step=None) -> Outcome
         return outcome_of(out, label, d["time"]["t_end"])
     return run_table(d, out, label, a.settings, on_step=on_step, source="stress",
                      wall_cap=getattr(a, "wall_cap", None))
+
+
+def rows_of(row, values, a, first=None) -> list:
+    """``[row(v, a) for v in values]``, with ``--workers`` > 1 in that many processes
+    (``first``: the order to start them in, longest first, so that the short ones fill
+    the pool at the end)."""
+    if a.workers <= 1:
+        return [row(v, a) for v in values]
+    with concurrent.futures.ProcessPoolExecutor(
+            min(a.workers, len(values)),
+            mp_context=multiprocessing.get_context("spawn")) as pool:
+        futures = {v: pool.submit(row, v, a) for v in (first or values)}
+        return [futures[v].result() for v in values]
 
 
 def workdir(a, name: str) -> pathlib.Path:

@@ -8,28 +8,33 @@ steady-or-periodic criterion, ran it first and the constrained trace where it fa
 their rows say which trace each used."""
 from __future__ import annotations
 
-import concurrent.futures
 import math
-import multiprocessing
+
+import numpy as np
 
 from almansi.validation import criteria
 from almansi.validation.paper import with_keys
-from tools.validate.stress.common import base_case, record, run_case, show, trace_of, workdir
+from tools.validate.stress.common import (base_case, record, rows_of, run_case, show,
+                                          trace_of, workdir)
 
 RE_VALUES = (50.0, 100.0)
+
+
+def case_table(Re: float, nodes: int, t_end: float) -> dict:
+    """The test's case at one Re: the stress tests' particle in the developed shear."""
+    return with_keys(base_case(nodes, t_end, interval=0.25), flow={"Re": Re},
+                     channel={"initial_flow": "shear"})
 
 
 def row(Re: float, a) -> dict:
     """Run the test's case at one Re and return its row."""
     T = a.times
-    d = with_keys(base_case(a.nodes, T["re"], interval=0.25), flow={"Re": Re},
-                  channel={"initial_flow": "shear"})
+    d = case_table(Re, a.nodes, T["re"])
     o = run_case(a, d, workdir(a, "re") / f"re{Re:g}", f"Re={Re:g}")
     t, D = o.series.get("time"), o.series.get("p0_D")
     kind = criteria.classify(o.status, o.nonfinite, t, D, T["steady_window"])
     done = o.status == "completed" and o.has_rows
-    fit = criteria.re_residual(t, D, T["re_fit_from"]) if done else \
-        dict(limit=math.nan, tau=math.nan, residual_range=math.nan)
+    fit = criteria.re_residual(t if done else np.zeros(0), D, T["re_fit_from"])
     r = dict(Re=Re, stress_trace=trace_of(a), outcome=kind,
              ok=criteria.re_verdict(o.clean, o.status, fit["residual_range"]),
              D=o.final_D, phi=o.final_phi, D_inf=fit["limit"], tau_D=fit["tau"],
@@ -43,14 +48,7 @@ def row(Re: float, a) -> dict:
 
 def check(a) -> dict:
     T = a.times
-    if a.workers > 1:
-        with concurrent.futures.ProcessPoolExecutor(
-                min(a.workers, len(RE_VALUES)),
-                mp_context=multiprocessing.get_context("spawn")) as pool:
-            futures = [pool.submit(row, Re, a) for Re in RE_VALUES]
-            rows = [f.result() for f in futures]
-    else:
-        rows = [row(Re, a) for Re in RE_VALUES]
+    rows = rows_of(row, RE_VALUES, a)
     return record("re", a, criteria.RE_CRITERION.format(
                       t_end=T["re"], t0=T["re_fit_from"], tol=criteria.RE_RESIDUAL_TOL),
                   all(r["ok"] for r in rows), rows, t_end=T["re"])
