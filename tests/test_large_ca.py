@@ -136,7 +136,7 @@ def test_ca1_at_48_nodes_stops_remeshing_once_the_shape_is_steady():
 def test_relaxation_is_faster_where_the_target_is_refined(monkeypatch):
     """The tangential relaxation of the surface nodes: unchanged where the curvature
     target is the base spacing; where it is refined to h < base, base / h x faster, at
-    most RELAX_SPEEDUP x; no net rotation of the node set."""
+    most RELAX_SPEEDUP x; the phase of the node set (the mean offset in nodes) kept."""
     from almansi.geometry import ale
     P = ellipse(1.0, 0.3, 60)
     n = ale.vertex_normals(P)
@@ -151,14 +151,15 @@ def test_relaxation_is_faster_where_the_target_is_refined(monkeypatch):
     slow = ale.MeshMotion._spacing_velocity(motion, P, n, h)
     fast = ale.MeshMotion._spacing_velocity(motion, P, n, h, base, h)
     t = np.stack([-n[:, 1], n[:, 0]], 1)
-    assert abs(np.sum(fast * t)) < 1e-12 * np.abs(fast).sum()
+    scale = np.minimum(ale.RELAX_SPEEDUP, base / h)
+    # the offsets in nodes have zero mean
+    assert abs(np.sum(np.sum(fast * t, 1) / (h * scale))) < 1e-12 * np.abs(fast / h[:, None]).sum()
     # against the uniform relaxation with its offsets scaled node by node
     seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
     he = 0.5 * (h + np.roll(h, -1))
     m = np.concatenate([[0.0], np.cumsum(seg[:-1] / he[:-1])])
-    off = (m - np.arange(60) * np.sum(seg / he) / 60) * h
-    scale = np.minimum(ale.RELAX_SPEEDUP, base / h)
-    expect = off * scale - np.mean(off * scale)
+    e = m - np.arange(60) * np.sum(seg / he) / 60
+    expect = (e - e.mean()) * h * scale
     assert np.allclose(np.sum(fast * t, 1), -expect / 0.25, rtol=1e-12, atol=1e-15)
     assert scale.max() == ale.RELAX_SPEEDUP and scale.min() == 1.0
     assert not np.allclose(fast, slow)

@@ -302,7 +302,16 @@ class MeshMotion:
                           base: float | None = None, tip=None) -> np.ndarray:
         """Tangential velocity that relaxes the surface nodes over ``relax_time``
         towards equidistribution of ``int ds / h`` (``h (n_s,)`` the target spacing at
-        the nodes; None: equal arc length), with no net rotation of the node set.
+        the nodes; None: equal arc length).  Node i sits at m_i = int_0^{s_i} ds / h and
+        should sit at i M / N (M = m over the loop, N nodes); the offsets e_i = m_i -
+        i M / N are counted in nodes, their mean (the phase of the node set, which the
+        numbering fixes arbitrarily) is removed, and node i slides by (e_i - mean e) h_i
+        over ``relax_time``.  So the velocity does not depend on which node is first,
+        and the relaxation decays at about 1 / ``relax_time`` at a refined tip.  (The
+        mean removed in arc length instead, as before 2026-12-25, left a shift of the
+        phase, harmless, acting as the distortion c (h_i - mean h): with node 0 at a
+        refined tip the relaxation was 6 times stiffer, and the step, which carries it
+        explicitly, was rejected in bursts; tests/test_surface_relaxation.py.)
         Tangential motion leaves the shape and (to first order) the polygon area
         unchanged; it only keeps the surface resolution from collecting on the flanks
         while the tips of an elongated particle empty.  With ``tip`` (the curvature
@@ -315,10 +324,10 @@ class MeshMotion:
         h_edge = 0.5 * (h + np.roll(h, -1))
         m = np.concatenate([[0.0], np.cumsum(seg[:-1] / h_edge[:-1])])
         target = np.arange(P.shape[0]) * (np.sum(seg / h_edge) / P.shape[0])
-        off = (m - target) * h                                        # arc length
+        e = m - target                              # offsets from the targets, in nodes
+        off = (e - e.mean()) * h                    # ... in arc length, phase kept
         if tip is not None and RELAX_SPEEDUP > 1:
             off = off * np.minimum(RELAX_SPEEDUP, base / np.minimum(tip, base))
-        off -= off.mean()
         tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
         return -(off / self.relax_time)[:, None] * tangent
 
