@@ -29,7 +29,8 @@ def solid(ca, *, case: Case = DEFAULT, **overrides) -> Solid:
     lw = law(case.flow.law)
     values = dict(ca=tuple(ca), lower=lw.lower, upper=lw.upper, supg=case.experimental.supg,
                   cip=case.solver.stress_jump_penalty,
-                  surface_term=case.experimental.surface_term, trace=case.solver.stress_trace)
+                  surface_term=case.experimental.surface_term, trace=case.solver.stress_trace,
+                  viscosity=case.flow.viscosity_ratio)
     values.update(overrides)
     return Solid(**values)
 

@@ -72,7 +72,9 @@ def test_the_solver_settings_are_the_schema_defaults(from_api):
         supg=_default(schema.ExperimentalConfig, "supg"),
         cip=_default(schema.SolverConfig, "stress_jump_penalty"),
         surface_term=_default(schema.ExperimentalConfig, "surface_term"),
-        trace=_default(schema.SolverConfig, "stress_trace"))
+        trace=_default(schema.SolverConfig, "stress_trace"),
+        viscosity=_default(schema.FlowConfig, "viscosity_ratio"))
+    assert s["solid"]["viscosity"] == 0.0  # the paper's purely elastic particle
     assert s["solid"]["cip"] > 0          # the penalty is on unless a case turns it off
     assert s["stepper"]["scheme"] == _default(schema.TimeConfig, "scheme")
     assert s["stepper"]["geometry"] == _default(schema.SolverConfig, "geometry")
@@ -107,7 +109,7 @@ def test_the_test_builders_build_what_the_case_builds(from_api):
 
 @pytest.mark.parametrize("build, missing", [
     (lambda: builders.Solid(ca=(0.2,), lower=1.0, upper=0.0, supg=0.0, surface_term=False,
-                            trace="transported"), "cip"),
+                            trace="transported", viscosity=0.0), "cip"),
     (lambda: builders.NewtonSolver(builders.linear_solver(), max_iter=12), "tol"),
     (lambda: builders.make_solver("superlu"), "precision"),
 ])

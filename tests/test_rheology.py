@@ -18,8 +18,8 @@ THREE = [{"center": [1.5, 2.2]}, {"center": [4.0, 1.4]}, {"center": [6.4, 2.5], 
 
 
 def _case(particles, Re=0.0, nodes=24, far=1.0, grading=0.5, t_end=2.0, curved=False,
-          solver=None, **time):
-    d = {"flow": {"Re": Re, "Ca": 0.2}, "channel": {"H": 4.0, "L": 8.0},
+          solver=None, flow=None, **time):
+    d = {"flow": {"Re": Re, "Ca": 0.2, **(flow or {})}, "channel": {"H": 4.0, "L": 8.0},
          "mesh": {"surface_nodes": nodes, "far_size": far, "grading": grading,
                   "curved_surfaces": curved},
          "solver": solver or {}, "time": {"t_end": t_end, "dt": 0.01, **time},
@@ -115,6 +115,27 @@ def test_wall_stress_equals_the_suspension_stress_at_re_0(particles, curved):
         assert abs(r["wall_normal_top"] - r["sigma_yy"]) < tol
         assert abs(r["wall_normal_top"] - r["wall_normal_bottom"]) < tol
         assert abs(r["eta_eff"] - r["sigma_xy"]) < 1e-12             # gammadot = 1
+
+
+def test_a_viscous_solid_keeps_the_identity():
+    """A Kelvin-Voigt particle (flow.viscosity_ratio = 2): its elements carry that
+    viscosity, and the identity holds as for the elastic particle (fixed dt = 0.01, to
+    t = 1: measured 1.3e-8 and 7.7e-9, the step geometry's error); the viscous particle
+    deforms less (D 0.174 against 0.220)."""
+    rows = {}
+    for ratio in (0.0, 2.0):
+        case = _case(THREE[1:2], t_end=1.0, adaptive=False, dt=0.01,
+                     solver={"newton_tol": 1e-12}, flow={"viscosity_ratio": ratio})
+        sim = Simulation(case)
+        mu = sim.problem.mu
+        assert np.all(mu[sim.problem.mesh.region == 0] == 1.0)
+        assert np.all(mu[sim.problem.mesh.region == 1] == ratio)
+        sim.advance_to(1.0)
+        rows[ratio] = r = sim.row(0.0)
+        assert abs(r["sigma_xy"] - (1.0 + r["p0_Sxy"] / 32.0)) < 1e-12
+        assert abs(r["wall_shear_stress"] - r["sigma_xy"]) < 1e-7
+        assert abs(r["wall_normal_top"] - r["sigma_yy"]) < 1e-7
+    assert rows[2.0]["p0_D"] < 0.9 * rows[0.0]["p0_D"]
 
 
 def _identity_error(particles, dt, nodes=24, far=1.0):

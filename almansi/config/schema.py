@@ -31,8 +31,8 @@ CASE_FILE = "case.toml"
 
 #: Largest capillary number a case may ask for, and why.
 CA_MAX = 2.0
-CA_REASON = ("the stress tests validate Ca up to 1: steady states up to Ca = 0.5, and runs "
-             "that stop with an inadmissible solid stress at Ca = 0.8 and 1 "
+CA_REASON = ("the stress tests reach steady states up to Ca = 1 at paper resolution and "
+             "complete Ca = 1.5 at 64 surface nodes; Ca = 2 stops at t = 0.24 "
              "(docs/stability.md)")
 #: Tightest and loosest ``run.accuracy``, and why.
 ACCURACY_MIN = 1e-4
@@ -67,6 +67,12 @@ class FlowConfig:
         gt=0.0, le=CA_MAX, reason=CA_REASON))
     law: str = field(default="almansi", metadata=_rule(
         "Constitutive law of the solid.", choice="constitutive law"))
+    viscosity_ratio: float = field(default=0.0, metadata=_rule(
+        "Viscosity of the solid over the fluid's: the particle's stress is -p I + tau_s + "
+        "viscosity_ratio (grad v + grad v^T), a Kelvin-Voigt solid (0: purely elastic, "
+        "the paper's particle). Set it for particles that dissipate inside (cells, "
+        "capsules with a viscous interior, gels); the stresslet and the suspension "
+        "stress include the solid's viscous stress.", ge=0.0))
 
 
 @dataclass(frozen=True)

@@ -105,6 +105,7 @@ class Solid:
     cip: float              # gradient-jump penalty of the stress, kernels/stress_jumps.py
     surface_term: bool      # skew surface term, almansi.physics.kernels.surface
     trace: str              # "transported", or "constrained": det B = 1, kernels/solid.py
+    viscosity: float        # of the solid over the fluid's (0: purely elastic)
 
 
 class FlowProblem:
@@ -117,8 +118,9 @@ class FlowProblem:
     viscosity : per-region viscosity, ``(n_regions,)`` (1 for the fluid).
     wall_velocity : function ``(x (m,), y (m,), t) -> (m, 2)`` of the wall values.
     force : optional body force ``(x (..), y (..), t) -> (.., 2)``.
-    solid : optional :class:`Solid`: the particle regions are elastic solids (no
-        viscosity, extra stress unknowns); without it they are fluid of ``viscosity``.
+    solid : optional :class:`Solid`: the particle regions are elastic solids (extra
+        stress unknowns) of viscosity ``solid.viscosity`` (0: none); without it they
+        are fluid of ``viscosity``.
     """
 
     def __init__(self, mesh: Mesh, Re: float, viscosity=None, wall_velocity=None,
@@ -133,7 +135,7 @@ class FlowProblem:
         blocks = {"flow": (self.dofs.edofs, self.dofs.edofs)}
         self.n = self.dofs.n
         if self.solid is not None:
-            visc = np.concatenate([visc[:1], np.zeros(n_reg - 1)])
+            visc = np.concatenate([visc[:1], np.full(n_reg - 1, float(self.solid.viscosity))])
             self.stress = StressDofs.of(mesh, self.dofs)
             blocks["solid"] = (self.stress.sdofs, self.stress.sdofs)
             self.n += self.stress.n
@@ -206,7 +208,7 @@ class FlowProblem:
           fills in the velocity diagonal of a solid's momentum rows (``div tau``) before
           a velocity is eliminated, and the velocity block before a pressure;
         * ``groups`` ``(n,)``, only when a solid has no velocity diagonal of its own
-          (Re = 0: no inertia, and the solid has no viscosity): the velocity and the
+          (Re = 0: no inertia, and a solid with no viscosity): the velocity and the
           stress unknowns of one node share a label, so that a separator never takes a
           node's stress without its velocity.  Without it about 1 in 10 solid
           velocities finds its diagonal still zero when its turn comes, and the
@@ -219,7 +221,7 @@ class FlowProblem:
         priority = np.concatenate([np.ones(2 * nv, np.int8), np.full(n_p, 2, np.int8)]
                                   + ([np.zeros(self.stress.n, np.int8)] if self.solid is not None else []))
         hints = dict(xy=self.dof_coordinates(), priority=priority)
-        if self.solid is not None and self.Re == 0:
+        if self.solid is not None and self.Re == 0 and self.solid.viscosity == 0:
             v = np.arange(nv)
             hints["groups"] = np.concatenate([v, v, nv + np.arange(n_p),
                                               np.repeat(m.vel_dof[self.stress.node], 3)])

@@ -28,8 +28,9 @@ Stresslet of particle k (``p{k}_Sxx``, ``p{k}_Sxy``, ``p{k}_Syy``)
     S_k = int_{particle k} (sigma - 2 mu E) dA with sigma = -(p - P_f) I + dev(tau) in
     an elastic solid (the momentum equation takes the deviator of the solid's stress
     tau, kernels/solid.py; tau is stored in units of mu gamma, Ca multiplies only its
-    rate), no viscosity there, and mu the fluid's viscosity; in a fluid particle of
-    viscosity mu_k, sigma - 2 mu E = -(p - P_f) I + 2 (mu_k - mu) E.  Integrated with the
+    rate) + 2 mu_k E, mu_k the solid's viscosity (``flow.viscosity_ratio``, 0 by
+    default), and mu the fluid's viscosity; in a fluid particle of viscosity mu_k,
+    sigma - 2 mu E = -(p - P_f) I + 2 (mu_k - mu) E, and the solid's adds dev(tau).  Integrated with the
     degree-5 rule of the problem, isoparametric on curved surfaces.
 
 Suspension stress (``sigma_xx``, ``sigma_xy``, ``sigma_yy``)

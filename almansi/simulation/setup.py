@@ -89,7 +89,8 @@ def build_problem(case: Case, mesh=None) -> FlowProblem:
         solid = Solid(ca=tuple(case.particle_ca(i) for i in range(len(case.particles))),
                       lower=lw.lower, upper=lw.upper, supg=case.experimental.supg,
                       cip=case.solver.stress_jump_penalty,
-                      surface_term=case.experimental.surface_term, trace=case.solver.stress_trace)
+                      surface_term=case.experimental.surface_term, trace=case.solver.stress_trace,
+                      viscosity=case.flow.viscosity_ratio)
     return FlowProblem(mesh, case.flow.Re, wall_velocity=wall, solid=solid)
 
 
