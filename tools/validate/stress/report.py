@@ -18,10 +18,12 @@ TITLES = {"ca": "Large capillary numbers", "re": "Large Reynolds numbers",
           "long": "Long tank-treading run", "perturb": "Perturbed initial mesh"}
 
 #: what a title adds for a test shown with tagged records beside it
-TAG_TITLES = {("ca", ""): ", default settings (2026-12-16)",
-              ("ca", "nodes64"): ", the current defaults at 64 surface nodes",
-              ("ca", "startup2"): ", refined start-up (`mesh.startup_refine = 2`)",
-              ("ca", "startup2_tol4"): ", refined start-up and `time.tol = 1e-4`"}
+TAG_TITLES = {("ca", ""): ", default settings at paper resolution",
+              ("ca", "nodes64"): ", default settings at 64 surface nodes",
+              ("ca", "startup2"): ", refined start-up (`mesh.startup_refine = 2`) from "
+                                  "a circle, the defaults of 2026-12-16",
+              ("ca", "startup2_tol4"): ", refined start-up and `time.tol = 1e-4` from a "
+                                       "circle, the defaults of 2026-12-16"}
 
 #: per test: the table columns (heading, key, format)
 COLUMNS = {
