@@ -554,8 +554,8 @@ def test_the_refined_start_up_counts_against_the_surface_node_bound(tmp_path):
 ])
 def test_ca_beyond_what_the_solver_handles_is_refused(tmp_path, text, key):
     message, path = case_error(tmp_path, text)
-    assert message.startswith(f"{path}: {key}: must be <= 2 (the stress tests validate Ca up "
-                              "to 1"), message
+    assert message.startswith(f"{path}: {key}: must be <= 2 (the stress tests reach steady "
+                              "states up to Ca = 1"), message
     assert "docs/stability.md" in message
 
 
