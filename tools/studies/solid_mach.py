@@ -15,12 +15,19 @@ the developed shear flow, :func:`tools.validate.stress.reynolds.case_table`) at
 prints and records: the largest speed of the solid's nodes relative to the particle's
 mean velocity, as a Mach number M = speed / c; the surface speed (smallest, median,
 largest); the largest turn of the surface polygon at a node (degrees; a fold grows
-from a few tens to over 90) and the Mach number of the surface there; D; steps, rejected steps and remeshes.  Then how the run
-ended.  ``--workers`` runs that many cases at once; ``--write`` stores the rows in
-docs/data/solid_mach.json.
+from a few tens to over 90), the Mach number of the surface there and the material's
+tangential velocity there relative to the node's (and how often that changes sign
+round the surface); D; steps, rejected steps and remeshes.  Then how the run
+ended.  ``--set`` applies case settings to every case (e.g. ``flow.viscosity_ratio=1``),
+``--curvature-floor`` the floor of the tip targets; ``--workers`` runs that many cases
+at once; ``--write`` stores the rows in docs/data/solid_mach.json.
 
     python -m tools.studies.solid_mach --nodes 64 --t-end 10 --wall-cap 900 --workers 2 \\
         --cases 50:0.2 70:0.2 100:0.2 100:0.1 --write
+    python -m tools.studies.solid_mach --nodes 64 --t-end 8 --wall-cap 600 \
+        --cases 100:0.2 --set flow.viscosity_ratio=1 --write
+    python -m tools.studies.solid_mach --nodes 64 --t-end 10 --wall-cap 600 \
+        --cases 100:0.2 --curvature-floor 0.03125 --write
 """
 from __future__ import annotations
 
@@ -34,6 +41,7 @@ from multiprocessing import get_context
 import numpy as np
 
 from almansi.config import apply_overrides, case_from_dict
+from almansi.geometry import ale, gaps
 from almansi.geometry.gaps import turning_angles
 from almansi.simulation import Simulation
 from almansi.validation.paper import with_keys
@@ -56,10 +64,22 @@ def sample(sim: Simulation, c: float) -> dict:
     speed = np.linalg.norm(vel[solid] - V, axis=1)
     surf = mesh.surfaces[0]
     s_speed = np.linalg.norm(vel[surf] - V, axis=1)
-    turn = np.degrees(np.abs(turning_angles(mesh.vertices[surf])))
+    P = mesh.vertices[surf]
+    turn = np.degrees(np.abs(turning_angles(P)))
     i = int(np.argmax(turn))
+    # the material's tangential velocity relative to the nodes', which sets the side of
+    # the upwind normals (almansi.geometry.ale.MeshMotion.surface_velocity)
+    motion = sim.stepper.motion
+    n = ale.vertex_normals(P)
+    tangent = np.stack([-n[:, 1], n[:, 0]], axis=1)
+    targets = motion._targets(mesh)
+    slide = motion._spacing_velocity(P, n, None if targets is None else targets[0])
+    rel = np.sum((vel[surf] - V - slide) * tangent, axis=1)
     return dict(t=float(sim.state.t), mach=float(speed.max() / c),
                 mach_at_sharpest=float(s_speed[i] / c),
+                relative_tangential_at_sharpest=float(rel[i]),
+                relative_tangential_sign_changes=int(np.sum(np.sign(rel) !=
+                                                            np.sign(np.roll(rel, 1)))),
                 surface_speed=[float(s_speed.min()), float(np.median(s_speed)),
                                float(s_speed.max())],
                 max_turn=float(turn.max()), D=float(sim.row(0.0)["p0_D"]),
@@ -68,8 +88,11 @@ def sample(sim: Simulation, c: float) -> dict:
 
 
 def run(Re: float, Ca: float, nodes: int, t_end: float, every: float, wall_cap: float,
-        sets=()) -> dict:
-    """One case; its samples and how it ended."""
+        sets=(), floor: float | None = None) -> dict:
+    """One case; its samples and how it ended (``floor``: the floor of the tip targets,
+    :data:`almansi.geometry.gaps.CURVATURE_FLOOR`, for this run)."""
+    if floor is not None:
+        gaps.CURVATURE_FLOOR = floor
     d = apply_overrides(with_keys(reynolds.case_table(Re, nodes, t_end), flow={"Ca": Ca}),
                         list(sets))
     sim = Simulation(case_from_dict(d, source=f"solid_mach:Re={Re:g},Ca={Ca:g}"))
@@ -93,12 +116,15 @@ def run(Re: float, Ca: float, nodes: int, t_end: float, every: float, wall_cap: 
         print(f"Re {Re:g} Ca {Ca:g}  t {r['t']:6.2f}  M {r['mach']:.2f}  surface speed "
               f"{r['surface_speed'][0]:.3f}/{r['surface_speed'][1]:.3f}/"
               f"{r['surface_speed'][2]:.3f}  turn {r['max_turn']:5.1f} (M there "
-              f"{r['mach_at_sharpest']:.2f})  D {r['D']:.4f}  "
+              f"{r['mach_at_sharpest']:.2f}, relative tangential "
+              f"{r['relative_tangential_at_sharpest']:+.3f}, sign changes "
+              f"{r['relative_tangential_sign_changes']})  D {r['D']:.4f}  "
               f"steps {r['steps']} ({r['rejected']} rejected)  remeshes {r['remeshes']}  "
               f"nodes {r['surface_nodes']}", flush=True)
         if status != "completed":
             break
     return dict(Re=Re, Ca=Ca, nodes=nodes, c=c, sets=list(sets), status=status,
+                curvature_floor=gaps.CURVATURE_FLOOR,
                 t=float(sim.state.t), wall_s=time.perf_counter() - t0, samples=rows)
 
 
@@ -116,9 +142,13 @@ def main(argv=None) -> None:
     ap.add_argument("--wall-cap", type=float, default=900.0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--set", dest="sets", action="append", default=[])
+    ap.add_argument("--curvature-floor", type=float, default=None,
+                    help="floor of the tip targets over the base spacing (default: "
+                         "almansi.geometry.gaps.CURVATURE_FLOOR)")
     ap.add_argument("--write", action="store_true")
     a = ap.parse_args(argv)
-    jobs = [(float(re), float(ca), a.nodes, a.t_end, a.sample, a.wall_cap, a.sets)
+    jobs = [(float(re), float(ca), a.nodes, a.t_end, a.sample, a.wall_cap, a.sets,
+             a.curvature_floor)
             for re, ca in (c.split(":") for c in a.cases)]
     if a.workers > 1:
         with get_context("spawn").Pool(a.workers) as pool:
@@ -135,8 +165,9 @@ def main(argv=None) -> None:
               f"{r['wall_s']:.0f} |")
     if a.write:
         old = json.loads(OUT.read_text()) if OUT.exists() else []
-        keep = [o for o in old if (o["Re"], o["Ca"], o["nodes"], o["sets"]) not in
-                {(r["Re"], r["Ca"], r["nodes"], r["sets"]) for r in out}]
+        key = lambda r: (r["Re"], r["Ca"], r["nodes"], tuple(r["sets"]),
+                         r.get("curvature_floor", gaps.CURVATURE_FLOOR))
+        keep = [o for o in old if key(o) not in {key(r) for r in out}]
         OUT.write_text(json.dumps(keep + out, indent=1) + "\n")
         print(f"wrote {OUT}")
 
