@@ -25,13 +25,14 @@ Pressure reference P_f
     the extra stress is reported).
 
 Stresslet of particle k (``p{k}_Sxx``, ``p{k}_Sxy``, ``p{k}_Syy``)
-    S_k = int_{particle k} (sigma - 2 mu E) dA with sigma = -(p - P_f) I + dev(tau) in
-    an elastic solid (the momentum equation takes the deviator of the solid's stress
-    tau, kernels/solid.py; tau is stored in units of mu gamma, Ca multiplies only its
-    rate) + 2 mu_k E, mu_k the solid's viscosity (``flow.viscosity_ratio``, 0 by
-    default), and mu the fluid's viscosity; in a fluid particle of viscosity mu_k,
-    sigma - 2 mu E = -(p - P_f) I + 2 (mu_k - mu) E, and the solid's adds dev(tau).  Integrated with the
-    degree-5 rule of the problem, isoparametric on curved surfaces.
+    S_k = int_{particle k} (sigma - 2 mu E) dA, mu the fluid's viscosity.  In an elastic
+    solid sigma = -(p - P_f) I + dev(tau) + 2 mu_k E (the momentum equation takes the
+    deviator of the solid's stress tau, kernels/solid.py; tau is stored in units of
+    mu gamma, Ca multiplies only its rate; mu_k the solid's viscosity,
+    ``flow.viscosity_ratio``, 0 by default), so sigma - 2 mu E = -(p - P_f) I +
+    dev(tau) + 2 (mu_k - mu) E; in a fluid particle of viscosity mu_k the same without
+    tau.  Integrated with the degree-5 rule of the problem, isoparametric on curved
+    surfaces.
 
 Suspension stress (``sigma_xx``, ``sigma_xy``, ``sigma_yy``)
     Sigma = 2 mu <E> + (1/A) sum_k S_k - Re <u' u'>, with <.> the mean over the whole
