@@ -153,7 +153,8 @@ def test_relaxation_is_faster_where_the_target_is_refined(monkeypatch):
     t = np.stack([-n[:, 1], n[:, 0]], 1)
     scale = np.minimum(ale.RELAX_SPEEDUP, base / h)
     # the offsets in nodes have zero mean
-    assert abs(np.sum(np.sum(fast * t, 1) / (h * scale))) < 1e-12 * np.abs(fast / h[:, None]).sum()
+    in_nodes = np.sum(fast * t, 1) / (h * scale)
+    assert abs(np.sum(in_nodes)) < 1e-12 * np.abs(in_nodes).sum()
     # against the uniform relaxation with its offsets scaled node by node
     seg = np.linalg.norm(np.roll(P, -1, 0) - P, axis=1)
     he = 0.5 * (h + np.roll(h, -1))

@@ -24,9 +24,9 @@ at once; ``--write`` stores the rows in docs/data/solid_mach.json.
 
     python -m tools.studies.solid_mach --nodes 64 --t-end 10 --wall-cap 900 --workers 2 \\
         --cases 50:0.2 70:0.2 100:0.2 100:0.1 --write
-    python -m tools.studies.solid_mach --nodes 64 --t-end 8 --wall-cap 600 \
+    python -m tools.studies.solid_mach --nodes 64 --t-end 8 --wall-cap 600 \\
         --cases 100:0.2 --set flow.viscosity_ratio=1 --write
-    python -m tools.studies.solid_mach --nodes 64 --t-end 10 --wall-cap 600 \
+    python -m tools.studies.solid_mach --nodes 64 --t-end 10 --wall-cap 600 \\
         --cases 100:0.2 --curvature-floor 0.03125 --write
 """
 from __future__ import annotations
@@ -91,8 +91,16 @@ def run(Re: float, Ca: float, nodes: int, t_end: float, every: float, wall_cap: 
         sets=(), floor: float | None = None) -> dict:
     """One case; its samples and how it ended (``floor``: the floor of the tip targets,
     :data:`almansi.geometry.gaps.CURVATURE_FLOOR`, for this run)."""
+    kept = gaps.CURVATURE_FLOOR
     if floor is not None:
         gaps.CURVATURE_FLOOR = floor
+    try:
+        return _drive(Re, Ca, nodes, t_end, every, wall_cap, sets)
+    finally:
+        gaps.CURVATURE_FLOOR = kept
+
+
+def _drive(Re, Ca, nodes, t_end, every, wall_cap, sets) -> dict:
     d = apply_overrides(with_keys(reynolds.case_table(Re, nodes, t_end), flow={"Ca": Ca}),
                         list(sets))
     sim = Simulation(case_from_dict(d, source=f"solid_mach:Re={Re:g},Ca={Ca:g}"))
@@ -100,15 +108,14 @@ def run(Re: float, Ca: float, nodes: int, t_end: float, every: float, wall_cap: 
     t0 = time.perf_counter()
     rows, status, t = [], "completed", 0.0
 
-    def cap(_):
+    def cap(s):
         if time.perf_counter() - t0 > wall_cap:
-            raise TimeoutError
+            s.request_stop("wall cap")
     while t < t_end - 1e-12:
         t = min(t_end, t + every)
         try:
             sim.advance_to(t, on_step=cap)
-        except TimeoutError:
-            status = "wall cap"
+            status = sim.stop_message or status
         except Exception as exc:            # a SolverFailure: how it ended is the result
             status = f"failed at t = {sim.state.t:.4g}: {str(exc).splitlines()[0][:160]}"
         rows.append(sample(sim, c))
@@ -124,7 +131,7 @@ def run(Re: float, Ca: float, nodes: int, t_end: float, every: float, wall_cap: 
         if status != "completed":
             break
     return dict(Re=Re, Ca=Ca, nodes=nodes, c=c, sets=list(sets), status=status,
-                curvature_floor=gaps.CURVATURE_FLOOR,
+                curvature_floor=gaps.CURVATURE_FLOOR,  # this run's (run() sets it)
                 t=float(sim.state.t), wall_s=time.perf_counter() - t0, samples=rows)
 
 

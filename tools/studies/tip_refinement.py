@@ -51,11 +51,10 @@ def run(scene: str, nodes: int, t_end: float, ca: float, sets, wall_cap: float |
 
     def cap(s):
         if wall_cap and time.perf_counter() - t0 > wall_cap:
-            raise TimeoutError
+            s.request_stop("wall cap")
     try:
         sim.advance_to(t_end, on_step=cap)
-    except TimeoutError:
-        status = "wall cap"
+        status = sim.stop_message or status
     except Exception as exc:               # a SolverFailure: how it ended is the result
         status = f"failed: {exc}"
     row = sim.row(0.0)
