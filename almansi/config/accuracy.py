@@ -11,7 +11,7 @@ the last ``WINDOW`` time units of steady tank-treading::
 ``n`` is ``mesh.surface_nodes`` (the element sizes following it as
 :func:`almansi.validation.paper.mesh_keys` scales them: ``far_size`` 0.25 x 150 / n, at
 most 0.5, ``grading`` 0.2), ``tol`` is ``time.tol``.  ``change`` is how much the window
-means of D and phi moved over the last half window when the run ended, ``range`` their
+means of D and phi moved over the last quarter window when the run ended, ``range`` their
 range over the window: the lasting oscillation of D (the solid's memory error,
 docs/notes/2026-12-16-memory-error.md) leaves a share ``K_S`` of its range in a window
 mean.  ``c`` and ``p`` are fitted at each Ca of :data:`CA_FIT` (p by least squares on
@@ -20,14 +20,19 @@ steeper fit over a few noisy points would promise too much on finer meshes; c th
 smallest that bounds every point at that Ca); between them log err is interpolated
 linearly in log Ca, beyond them the nearest is used.  ``c_t`` (:data:`C_T`, per Ca,
 interpolated linearly in log Ca) is the largest shift of the means that another
-tolerance makes against tol = 1e-3 on the same mesh, over tol + 1e-3: about 0.003 at
-Ca <= 0.2, where the step barely moves the steady state, and 0.11 at Ca = 0.5.
+tolerance makes against tol = 1e-3 on the same mesh and start, over tol + 1e-3: 0.025
+at Ca = 0.2, where the step barely moves the steady state, 0.14-0.2 at Ca = 0.05 and
+0.5.
 The constants are fitted by ``python -m tools.studies.accuracy_model --fit`` on one
-particle at Re = 0.125, H/d = 8, L/d = 16, from rest, Ca = 0.05, 0.2 and 0.5,
-32-100 surface nodes and tol 3e-4-1e-2, against the converged values of
-docs/data/ca_sweep_precise.csv; the runs are in docs/data/accuracy_runs.json, the fit
-and its residuals in docs/data/accuracy_model.json (tests/test_accuracy.py keeps the
-constants below equal to it).  ``SAFETY`` is the largest ratio of measured to fitted
+particle at Re = 0.125, H/d = 8, L/d = 16, Ca = 0.05, 0.2 and 0.5, 32-100 surface nodes
+and tol 3e-4-1e-2, against the converged values of docs/data/ca_sweep_precise.csv, with
+both starts: unstressed circles with the walls started from rest
+(docs/data/accuracy_runs.json) and the tank-treading start that a request with steady
+walls gets (docs/data/accuracy_runs_tt.json).  The mesh and time terms and the typical
+range bound both; ``K_S`` is calibrated on the stops replayed on the circle runs (see
+tools/studies/accuracy_model.py).  The fit and its residuals are in
+docs/data/accuracy_model.json (tests/test_accuracy.py keeps the constants below equal
+to it).  ``SAFETY`` is the largest ratio of measured to fitted
 error over the fit's points (at least 1), so that the a priori part bounds every one of
 them.
 
@@ -70,14 +75,14 @@ from almansi.errors import CaseError
 # -------------------------------------------------------------------------- the model
 #: Fitted constants (docs/data/accuracy_model.json).
 CA_FIT = (0.05, 0.2, 0.5)
-LOG_C = (0.173, -1.5136, 0.441)
-P_FIT = (1.7912, 1.4459, 1.8891)
-C_T = (0.1971, 0.01086, 0.1362)
+LOG_C = (1.6016, -0.5782, -0.3534)
+P_FIT = (2.0, 1.6485, 1.6501)
+C_T = (0.1971, 0.02477, 0.1362)
 SAFETY = 1.0
-K_S = 0.01955
-R_LOG = 3.3918
-R_N = -1.5038
-R_TOL = 0.3855
+K_S = 0.02509
+R_LOG = 3.9404
+R_N = -1.939
+R_TOL = 0.2559
 #: Window of the steady means (time units): about one period of the lasting oscillation.
 WINDOW = 6.5
 #: Conditions of the fit: what the estimate is not an extrapolation in.
@@ -335,7 +340,7 @@ def accuracy_summary(case, stats, stopped_steady: bool) -> dict:
         The window statistics of the run's D and phi at its end
         (:func:`almansi.simulation.steady.mean_change`: ``D``, ``phi``, ``change``,
         ``range``, one value per particle), or None when the run is too short for them
-        (less than 1.5 windows of output).
+        (less than 1.25 windows of output).
     stopped_steady : bool
         Whether the run ended at its steady stop.
 

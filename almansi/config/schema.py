@@ -222,7 +222,7 @@ class TimeConfig:
         "has ended).", gt=0.0))
     steady_measure: str = field(default="range", metadata=_rule(
         "What steady_tol bounds: range: the range of D and phi over the window; mean: the "
-        "change of their window means over the last half window (a lasting oscillation "
+        "change of their window means over the last quarter window (a lasting oscillation "
         "then averages out; the window should span its period, about 6.5 time units).",
         choice="steady measure"))
 
@@ -354,10 +354,11 @@ class StartConfig:
         "particle starts in the exact steady state of its disc in unbounded shear at its Ca "
         "(an ellipse with D = Ca/sqrt(1+Ca^2), cos 2 phi = D, and its uniform B; "
         "almansi.physics.exact.tank_treading), the fluid in the developed linear shear "
-        "flow: the run has only the confinement's and the "
-        "neighbours' correction to make, and the solid's memory error, which D carries as "
-        "a lasting oscillation, is 4x smaller at 150 surface nodes than from a circle "
-        "(0.036% of D at Ca = 0.2; docs/notes/2026-12-18-tank-treading-start.md).  circle: unstressed circles in "
+        "flow and, at Re > 0, the velocity and pressure in equilibrium with the particles' "
+        "stress (a Stokes step): the run has only the confinement's and the neighbours' "
+        "correction to make, and the solid's memory error, which D carries as a lasting "
+        "oscillation, is smaller than from a circle (docs/notes/2026-12-18-tank-treading-"
+        "start.md, docs/notes/2026-12-25-start-memory.md).  circle: unstressed circles in "
         "channel.initial_flow: use it to study the start-up from rest itself (the paper's "
         "runs) and for oscillatory walls.", choice="start shape"))
 

@@ -66,18 +66,25 @@ STARTUP_TOL_TIME = 0.0
 #: (tools/studies/memory_error.py): a run resumed before it begins is not refined.
 STARTUP_REFINE_FROM = 0.0
 #: Whether a tank-treading start at Re > 0 takes its velocity and pressure from a Stokes
-#: step (:meth:`Simulation._equilibrated`) instead of the linear shear.  Off: at Ca = 0.2,
-#: Re = 0.125 the lasting oscillation of D was 8.8e-5 with it against 3.6e-5 without at
-#: 150 surface nodes, the paper's resolution (at 128: 8.6e-5 against 1.38e-4; at 64:
-#: 2.2e-4 against 2.9e-4; docs/notes/2026-12-18-tank-treading-start.md).
-EQUILIBRATE = False
+#: step (:meth:`Simulation._equilibrated`) instead of the linear shear.  On since
+#: 2026-12-25 (docs/notes/2026-12-25-start-memory.md): the particle starts in equilibrium
+#: with its stress instead of in an impulsive change of its velocity, whose elastic waves
+#: cost the first steps (41 steps to t = 0.5 against 10 at Ca = 0.2, 60 surface nodes)
+#: and leave a part of the solid's memory error that does not fall with the surface
+#: nodes (at 150 nodes, Ca = 0.02: a lasting oscillation of 3.6e-4 of D against 1.9e-3).
+#: Off (a study option): the linear shear velocity of the start before.
+EQUILIBRATE = True
 #: The Stokes step that puts the velocity of a tank-treading start at Re > 0 in
 #: equilibrium with the solid stress (:meth:`Simulation._equilibrated`): its velocity
 #: and pressure are those at 1e-3 of a shear time (the stress and the mesh of the step
 #: are not kept); much shorter steps leave Newton's residual in round-off.
 EQUILIBRATE_DT = 1e-3
-#: ... solved to this Newton tolerance at least (the velocity is a start, not a result)
+#: ... solved to this Newton tolerance at least (the velocity is a start, not a result),
+#: in up to this many iterations: the velocity changes at once from the linear shear to
+#: the equilibrium, the geometry of the step follows it and the Jacobian does not know
+#: that, so the iteration contracts slowly (16 iterations at Ca = 0.8, 150 surface nodes)
 EQUILIBRATE_NEWTON_TOL = 1e-6
+EQUILIBRATE_MAX_ITER = 40
 
 
 class Simulation:
@@ -190,7 +197,8 @@ class Simulation:
         stokes = build_problem(dataclasses.replace(
             self.case, flow=dataclasses.replace(self.case.flow, Re=0.0)), self.problem.mesh)
         newton = NewtonSolver(linear_solver(self.case), tol=max(self.newton.tol,
-                              EQUILIBRATE_NEWTON_TOL), max_iter=self.newton.max_iter)
+                              EQUILIBRATE_NEWTON_TOL),
+                              max_iter=max(self.newton.max_iter, EQUILIBRATE_MAX_ITER))
         try:                                          # (the run's own Newton stays fresh)
             new, _ = self.make_stepper(stokes, newton).step(state, EQUILIBRATE_DT)
         except StepRejected as exc:

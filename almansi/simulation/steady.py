@@ -8,7 +8,8 @@ steady value is then the mean over a window that spans that period, not the valu
 end, and the ``range`` stop (:class:`SteadyWatch`) may never fire
 on a coarse mesh.  With ``time.steady_measure = "mean"`` the run stops once the window
 means of every D and phi have changed by at most ``time.steady_tol`` (relative) over the
-last half window (:class:`MeanSteadyWatch`).
+last :data:`SHIFT` of a window (:class:`MeanSteadyWatch`): the first verdict comes after
+1 + SHIFT windows of output.
 
 :func:`window_statistics` gives, from the time series of a run, the window means, their
 last change and the range over the window; :func:`accuracy_summary` is the ``accuracy``
@@ -24,6 +25,12 @@ import numpy as np
 #: degrees as Ca -> 0 and falls with Ca; a relative error of phi itself would weigh a
 #: given angle error by 1 / phi).
 PHI_SCALE = 90.0
+#: The mean stop compares the window mean now with the one this fraction of a window
+#: before.  A quarter (half until 2026-12-25): the first verdict 1.25 windows after the
+#: start instead of 1.5, about a fifth of the steps of a steady point, for a steady term
+#: fitted at K_S = 0.0251 instead of 0.0196 and the same settings chosen at every request
+#: (docs/notes/2026-12-25-time-to-answer.md).
+SHIFT = 0.25
 
 
 def _means(t: np.ndarray, values: np.ndarray, t_now: float, window: float) -> np.ndarray:
@@ -33,13 +40,13 @@ def _means(t: np.ndarray, values: np.ndarray, t_now: float, window: float) -> np
 
 
 def mean_change(t, D, phi, window: float):
-    """The window means of D and phi at the last time, their relative change since half a
-    window before, and the relative range of D and phi over the window.
+    """The window means of D and phi at the last time, their relative change since
+    :data:`SHIFT` of a window before, and the relative range of D and phi over the window.
 
     Parameters
     ----------
     t : (m,) array
-        Output times (increasing); they must span at least 1.5 ``window``.
+        Output times (increasing); they must span at least 1 + SHIFT ``window``.
     D, phi : (m, n) arrays
         One column per particle.
     window : float
@@ -52,7 +59,7 @@ def mean_change(t, D, phi, window: float):
         to 90 degrees, as for the range stop).
     """
     t, D, phi = np.asarray(t, float), np.asarray(D, float), np.asarray(phi, float)
-    now, before = t[-1], t[-1] - 0.5 * window
+    now, before = t[-1], t[-1] - SHIFT * window
     Dm, Pm = _means(t, D, now, window), _means(t, phi, now, window)
     Db, Pb = _means(t, D, before, window), _means(t, phi, before, window)
     sel = t > now - window + 1e-9
@@ -112,10 +119,10 @@ class SteadyWatch:
 class MeanSteadyWatch(SteadyWatch):
     """Decides when a run has reached its steady state in the mean: the means over the
     last ``window`` of every particle's D and phi have changed by at most ``tol``
-    (relative) since half a window before (0: never).  Same interface as
+    (relative) since :data:`SHIFT` of a window before (0: never).  Same interface as
     :class:`SteadyWatch`."""
 
-    SPAN, SLACK, MIN_ROWS = 1.5, 1e-9, 6
+    SPAN, SLACK, MIN_ROWS = 1.0 + SHIFT, 1e-9, 6
 
     def steady(self, T, D, phi) -> bool:
         """The rule of the window means (:func:`mean_change`)."""
@@ -142,7 +149,7 @@ def run_accuracy(case, timeseries: dict, message: str) -> dict:
     D = np.array([np.asarray(timeseries[f"p{k}_D"], float)[keep] for k in range(n)]).T
     phi = np.array([np.asarray(timeseries[f"p{k}_phi"], float)[keep] for k in range(n)]).T
     times, window = t[keep], case.time.steady_window
-    enough = times.size >= 3 and times[-1] - times[0] >= 1.5 * window - 1e-9
+    enough = times.size >= 3 and times[-1] - times[0] >= (1.0 + SHIFT) * window - 1e-9
     stats = mean_change(times, D.reshape(-1, n), phi.reshape(-1, n), window) if enough else None
     return accuracy_summary(case, stats, stopped_steady=message.startswith(STEADY_MESSAGE))
 

@@ -1,25 +1,37 @@
 """The data and the fit of almansi's error model (almansi/config/accuracy.py).
 
-One particle (Re = 0.125, H = 8, L = 16, from rest, element sizes of
+One particle (Re = 0.125, H = 8, L = 16, element sizes of
 almansi.validation.paper.mesh_keys) at Ca = 0.05, 0.2 and 0.5, over surface nodes x
-``time.tol``.  Each run goes to ``--t-end`` and keeps D(t) and phi(t) at every output
-time (0.5, the default interval), so that any steady criterion can be replayed on it
-afterwards; its error is that
-of the means of D and phi over the last :data:`WINDOW` time units against the converged
+``time.tol``, started as ``--start`` says: ``tank_treading`` (the default start of a
+case with steady walls, and so of an accuracy request; runs in
+docs/data/accuracy_runs_tt.json) or ``circle`` (unstressed, the walls started from
+rest: the runs of 2026-12-18 in docs/data/accuracy_runs.json).  Each run goes to
+``--t-end`` and keeps D(t) and phi(t) at every output time (0.5, the default interval),
+so that any steady criterion can be replayed on it afterwards; its error is that of the
+means of D and phi over the last :data:`WINDOW` time units against the converged
 values of docs/data/ca_sweep_precise.csv (150 surface nodes, refined start-up, tol 1e-4,
 steady to 0.1%).
 
     python -m tools.studies.accuracy_model --measure [--ca 0.05 0.2 0.5] [--nodes 32 48 64 100]
                                            [--tols 1e-3] [--t-end 20] [--trace transported]
+                                           [--start tank_treading] [--runs FILE] [--workers 2]
     python -m tools.studies.accuracy_model --reuse OLD.json [--ca ...] [--nodes ...] [--tols ...]
-    python -m tools.studies.accuracy_model --fit
+    python -m tools.studies.accuracy_model --fit [--start tank_treading] [--runs FILE]
 
-The stored runs were made by ``--measure --nodes 32 48 64 --tols 1e-3 1e-2`` (every Ca);
-the 100-node runs (tol 1e-3, every Ca) were taken from the earlier set with ``--reuse
-docs/data/accuracy_runs_sample01.json --nodes 100`` (at 100 nodes the steps, 414-510 to
-t = 20, were not capped by its sampling), their traces at every 0.5.  ``--measure`` runs the missing points one after the other in this process (one
-core) and adds them to docs/data/accuracy_runs.json: figures, step and Newton counts, CPU
-seconds (``time.process_time``) and the traces.
+The model almansi uses is fitted on the circle runs (``--fit``).  The tank-treading runs
+(2026-12-25) were made by ``--measure --start tank_treading --runs
+docs/data/accuracy_runs_tt.json --workers 2`` with ``--nodes 32 48 64 100 --tols 1e-3``
+and ``--nodes 32 48 64 --tols 1e-2``; a fit on them (``--fit --start tank_treading --runs
+docs/data/accuracy_runs_tt.json``) chooses more nodes, not fewer
+(docs/notes/2026-12-25-time-to-answer.md).
+
+The circle runs were made by ``--measure --start circle --nodes 32 48 64 --tols 1e-3
+1e-2`` (every Ca); their 100-node runs (tol 1e-3, every Ca) were taken from an earlier
+set with ``--reuse docs/data/accuracy_runs_sample01.json --nodes 100`` (at 100 nodes the
+steps, 414-510 to t = 20, were not capped by its sampling), their traces at every 0.5.
+``--measure`` runs the missing points, ``--workers`` at a time (each alone in its
+process), and adds them to the runs file: figures, step and Newton counts, CPU seconds
+(``time.process_time``) and the traces.
 
 ``--fit`` reads that file and fits
 
@@ -51,6 +63,9 @@ from almansi.simulation.steady import PHI_SCALE
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 RUNS = ROOT / "docs" / "data" / "accuracy_runs.json"
+RUNS_TT = ROOT / "docs" / "data" / "accuracy_runs_tt.json"
+#: The start whose replayed steady stops calibrate K_S (see :func:`fit`).
+STEADY_START = "circle"
 MODEL = ROOT / "docs" / "data" / "accuracy_model.json"
 PRECISE = ROOT / "docs" / "data" / "ca_sweep_precise.csv"
 WORK_PRECISION = ROOT / "docs" / "data" / "work_precision.json"
@@ -67,16 +82,18 @@ def references() -> dict[float, float]:
         return {float(r["flow.Ca"]): float(r["p0_D"]) for r in csv.DictReader(f)}
 
 
-def one_run(ca: float, nodes: int, tol: float, t_end: float, trace: str | None = None) -> dict:
+def one_run(ca: float, nodes: int, tol: float, t_end: float, trace: str | None = None,
+            start: str = "circle") -> dict:
     """Run one point in this process; D(t) every SAMPLE time units (``trace``: another
-    solver.stress_trace than the default)."""
+    solver.stress_trace than the default; ``start``: start.shape)."""
     from almansi.simulation import Simulation
     from almansi.validation.paper import make_case, mesh_keys
 
     w0, c0 = time.perf_counter(), time.process_time()
     case = make_case(flow={"Re": 0.125, "Ca": ca}, mesh=mesh_keys(nodes),
                      time={"t_end": t_end, "tol": tol},
-                     solver={} if trace is None else {"stress_trace": trace})
+                     solver={} if trace is None else {"stress_trace": trace},
+                     start={"shape": start})
     sim = Simulation(case)
     D, phi = [], []
     n = int(round(t_end / SAMPLE))
@@ -86,7 +103,7 @@ def one_run(ca: float, nodes: int, tol: float, t_end: float, trace: str | None =
         D.append(row["p0_D"])
         phi.append(row["p0_phi"])
     return dict(Ca=ca, nodes=nodes, tol=tol, t_end=t_end, sample=SAMPLE,
-                stress_trace=case.solver.stress_trace,
+                stress_trace=case.solver.stress_trace, start=start,
                 far_size=case.mesh.far_size, grading=case.mesh.grading,
                 triangles=int(sim.problem.mesh.n_triangles), steps=int(sim.state.step),
                 rejected=int(sim.rejected), newton=int(sim.newton_iterations),
@@ -101,26 +118,36 @@ def window_mean(run: dict, window: float) -> float:
     return float(D[-m:].mean())
 
 
+def start_of(run: dict) -> str:
+    """The start.shape of a stored run (the runs before 2026-12-25 started from circles)."""
+    return run.get("start", "circle")
+
+
 def measure(args) -> None:
-    data = json.loads(RUNS.read_text()) if RUNS.exists() else {"runs": []}
+    """Run the missing points, ``--workers`` at a time, each alone in its process; the
+    runs file is written by this process only, after each point."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+    runs_file = args.runs
+    data = json.loads(runs_file.read_text()) if runs_file.exists() else {"runs": []}
     default = "constrained"
-    have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"], r.get("stress_trace", default))
-            for r in data["runs"]}
+    have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"], r.get("stress_trace", default),
+             start_of(r)) for r in data["runs"]}
+    todo = [(ca, nodes, tol) for ca in args.ca for nodes in args.nodes for tol in args.tols
+            if (ca, nodes, tol, args.t_end, args.trace or default, args.start) not in have]
+    todo.sort(key=lambda p: -p[1])                   # the longest first
     ref = references()
-    for ca in args.ca:
-        for nodes in args.nodes:
-            for tol in args.tols:
-                key = (ca, nodes, tol, args.t_end, args.trace or default)
-                if key in have:
-                    continue
-                r = one_run(ca, nodes, tol, args.t_end, args.trace)
-                data["runs"].append(r)
-                RUNS.write_text(json.dumps(data, indent=0) + "\n")
-                err = window_mean(r, WINDOW) / ref[ca] - 1
-                print(f"Ca {ca:g} nodes {nodes} tol {tol:g} {r['stress_trace']}: D(mean "
-                      f"t>{args.t_end - WINDOW:g}) "
-                      f"error {err:+.2e}, {r['steps']} steps, cpu {r['cpu_s']:.1f} s, "
-                      f"wall {r['wall_s']:.1f} s", flush=True)
+    with ProcessPoolExecutor(max(1, args.workers)) as pool:
+        futures = [pool.submit(one_run, ca, nodes, tol, args.t_end, args.trace, args.start)
+                   for ca, nodes, tol in todo]
+        for fut in as_completed(futures):
+            r = fut.result()
+            data["runs"].append(r)
+            runs_file.write_text(json.dumps(data, indent=0) + "\n")
+            err = window_mean(r, WINDOW) / ref[r["Ca"]] - 1
+            print(f"Ca {r['Ca']:g} nodes {r['nodes']} tol {r['tol']:g} {r['stress_trace']}, "
+                  f"{r['start']}: D(mean t>{args.t_end - WINDOW:g}) "
+                  f"error {err:+.2e}, {r['steps']} steps, cpu {r['cpu_s']:.1f} s, "
+                  f"wall {r['wall_s']:.1f} s", flush=True)
 
 
 #: Window of the steady means (time units): about one period of the lasting oscillation.
@@ -169,10 +196,18 @@ def replay_stop(run: dict, steady_tol: float, interval: float = 0.5):
     return None
 
 
-def fit() -> dict:
-    """Fit the model on docs/data/accuracy_runs.json and write docs/data/accuracy_model.json."""
+def fit(runs_files=(RUNS, RUNS_TT)) -> dict:
+    """Fit the model on the runs of ``runs_files`` and write docs/data/accuracy_model.json.
+
+    The a priori terms (mesh and time) and the typical range bound the runs of both
+    starts: a request starts tank-treading (the default for steady walls), the paper's
+    cases from circles.  The steady term K_S is calibrated on the replayed stops of the
+    circle runs only: after a tank-treading start the lasting oscillation is small and
+    the window mean still drifts slowly at the stop (Ca = 0.5), an error that K_S x range
+    does not describe (K_S = 0.23 from those stops, which would make a request of 1e-3
+    choose 80-100 nodes; docs/notes/2026-12-25-time-to-answer.md)."""
     import csv as _csv
-    runs = json.loads(RUNS.read_text())["runs"]
+    runs = [r for f in runs_files for r in json.loads(pathlib.Path(f).read_text())["runs"]]
     with open(PRECISE, newline="") as f:
         ref = {float(r["flow.Ca"]): {"D": float(r["p0_D"]), "phi": float(r["p0_phi"])}
                for r in _csv.DictReader(f)}
@@ -183,6 +218,7 @@ def fit() -> dict:
         eD, ePhi = errors(r, ref[r["Ca"]])
         m = int(round(WINDOW / r["sample"]))
         points.append(dict(Ca=r["Ca"], nodes=r["nodes"], tol=r["tol"], t_end=r["t_end"],
+                           start=start_of(r),
                            D=float(np.mean(r["D"][-m:])), phi=float(np.mean(r["phi"][-m:])),
                            error_D=eD, error_phi=ePhi, error=max(eD, ePhi),
                            steps=r["steps"], cpu_s=round(r["cpu_s"], 2)))
@@ -209,13 +245,13 @@ def fit() -> dict:
 
     # the time term, per Ca: how far another tolerance moves the means from the run at
     # tol = 1e-3 on the same mesh, at most c_t (tol + 1e-3) if each has an error c_t tol
-    base = {(q["Ca"], q["nodes"]): q for q in points if q["tol"] == 1e-3}
+    base = {(q["Ca"], q["nodes"], q["start"]): q for q in points if q["tol"] == 1e-3}
     c_t = []
     for ca in cas:
         shifts = [max(abs(q["D"] - b["D"]) / b["D"], abs(q["phi"] - b["phi"]) / PHI_SCALE)
                   / (q["tol"] + 1e-3) for q in points
                   if q["Ca"] == ca and q["tol"] != 1e-3
-                  and (b := base.get((q["Ca"], q["nodes"])))]
+                  and (b := base.get((q["Ca"], q["nodes"], q["start"])))]
         c_t.append(float(max([0.0] + shifts)))
 
     def time_term(q):
@@ -228,7 +264,7 @@ def fit() -> dict:
     # the steady term: error of the stopped window mean against the end's, per steady_tol
     stops = []
     for r in runs:
-        if (r["nodes"] < NODES_MIN or r["tol"] > TOL_MAX
+        if (r["nodes"] < NODES_MIN or r["tol"] > TOL_MAX or start_of(r) != STEADY_START
                 or r.get("stress_trace", "constrained") != "constrained"):
             continue
         for s in STEADY_TOLS:
@@ -253,6 +289,8 @@ def fit() -> dict:
     r_log = float(r_log)
     model = dict(
         command="python -m tools.studies.accuracy_model --fit",
+        runs=[str(pathlib.Path(f).resolve().relative_to(ROOT)) for f in runs_files],
+        steady_start=STEADY_START,
         range_form="range = exp(r_log) nodes^r_n tol^r_tol (least squares on log range)",
         r_log=r_log, r_n=float(r_n), r_tol=float(r_tol),
         form=("err = safety * (exp(interp(log Ca, log ca_fit, log_c - p log nodes)) + "
@@ -270,7 +308,7 @@ def fit() -> dict:
           f"R_LOG = {round(r_log, 4)!r}\nR_N = {round(float(r_n), 4)!r}\n"
           f"R_TOL = {round(float(r_tol), 4)!r}")
     for q in points:
-        print(f"  Ca {q['Ca']:g} n {q['nodes']} tol {q['tol']:g}: error {q['error']:.2e} "
+        print(f"  {q['start']:>13} Ca {q['Ca']:g} n {q['nodes']} tol {q['tol']:g}: error {q['error']:.2e} "
               f"(D {q['error_D']:.2e}, phi {q['error_phi']:.2e}), model {q['model']:.2e}, "
               f"ratio {q['ratio']:.2f}")
     for q in stops:
@@ -310,15 +348,25 @@ def main(argv=None) -> None:
     ap.add_argument("--trace", choices=["constrained", "transported"], default=None,
                     help="solver.stress_trace of the runs (default: almansi's; only "
                          "default-trace runs are fitted)")
+    ap.add_argument("--start", choices=["circle", "tank_treading"], default="circle",
+                    help="start.shape of the runs made and of the runs fitted (the model "
+                         "almansi uses is fitted on the circle runs)")
+    ap.add_argument("--runs", type=pathlib.Path, nargs="+", default=None,
+                    help="the runs file(s) (default: measure into the one of --start; fit "
+                         "on both)")
+    ap.add_argument("--workers", type=int, default=1, help="points run at a time")
     ap.add_argument("--reuse", type=pathlib.Path, default=None,
                     help="add these points from an earlier runs file instead of running them")
     args = ap.parse_args(argv)
     if args.reuse is not None:
         reuse(args.reuse, args)
     if args.measure:
+        if args.runs is None:
+            args.runs = [RUNS_TT if args.start == "tank_treading" else RUNS]
+        args.runs = args.runs[0]
         measure(args)
     if args.fit:
-        fit()
+        fit(tuple(args.runs or (RUNS, RUNS_TT)))
 
 
 if __name__ == "__main__":
