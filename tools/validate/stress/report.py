@@ -20,6 +20,8 @@ TITLES = {"ca": "Large capillary numbers", "re": "Large Reynolds numbers",
 #: what a title adds for a test shown with tagged records beside it
 TAG_TITLES = {("ca", ""): ", default settings at paper resolution",
               ("ca", "nodes64"): ", default settings at 64 surface nodes",
+              ("ca", "curved_equilibrated"): ", curved surfaces (`mesh.curved_surfaces`) "
+                                             "with the default start at paper resolution",
               ("ca", "startup2"): ", refined start-up (`mesh.startup_refine = 2`) from "
                                   "a circle, the defaults of 2026-12-16",
               ("ca", "startup2_tol4"): ", refined start-up and `time.tol = 1e-4` from a "
@@ -133,7 +135,7 @@ NOTES = "<!-- notes: kept by python -m tools.validate.stress report -->"
 LEGACY_NOTES = "<!-- notes: kept by tools/stress.py report -->"
 
 #: tagged records the report shows beside the untagged ones
-REPORTED_TAGS = {"ca": ("nodes64", "startup2", "startup2_tol4")}
+REPORTED_TAGS = {"ca": ("nodes64", "curved_equilibrated", "startup2", "startup2_tol4")}
 
 
 def command(rec: dict) -> str:
