@@ -71,8 +71,9 @@ STARTUP_REFINE_FROM = 0.0
 #: with its stress instead of in an impulsive change of its velocity, whose elastic waves
 #: cost the first steps (41 steps to t = 0.5 against 10 at Ca = 0.2, 60 surface nodes)
 #: and leave a part of the solid's memory error that does not fall with the surface
-#: nodes (at 150 nodes, Ca = 0.02: a lasting oscillation of 3.6e-4 of D against 1.9e-3).
-#: Off (a study option): the linear shear velocity of the start before.
+#: nodes (at 150 nodes, Ca = 0.02: a lasting oscillation of 3.6e-4 of D against 1.9e-3;
+#: the parts left add differently at each Ca, and at Ca = 0.2 it is 1.06e-3 against
+#: 5.5e-4).  Off (a study option): the linear shear velocity of the start before.
 EQUILIBRATE = True
 #: The Stokes step that puts the velocity of a tank-treading start at Re > 0 in
 #: equilibrium with the solid stress (:meth:`Simulation._equilibrated`): its velocity
