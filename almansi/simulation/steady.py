@@ -149,7 +149,7 @@ def run_accuracy(case, timeseries: dict, message: str) -> dict:
     D = np.array([np.asarray(timeseries[f"p{k}_D"], float)[keep] for k in range(n)]).T
     phi = np.array([np.asarray(timeseries[f"p{k}_phi"], float)[keep] for k in range(n)]).T
     times, window = t[keep], case.time.steady_window
-    enough = times.size >= 3 and times[-1] - times[0] >= (1.0 + SHIFT) * window - 1e-9
+    enough = times.size >= 3 and times[-1] - times[0] >= MeanSteadyWatch.SPAN * window - 1e-9
     stats = mean_change(times, D.reshape(-1, n), phi.reshape(-1, n), window) if enough else None
     return accuracy_summary(case, stats, stopped_steady=message.startswith(STEADY_MESSAGE))
 

@@ -23,7 +23,6 @@ reported with the steps, the stop time and the error of the reported steady D:
 from __future__ import annotations
 
 import argparse
-import csv
 import datetime
 import json
 import pathlib
@@ -33,9 +32,10 @@ import sys
 import tempfile
 import time
 
+from tools.studies.accuracy_model import references
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "data" / "bench_point.json"
-PRECISE = ROOT / "docs" / "data" / "ca_sweep_precise.csv"
 
 BASE = """[flow]
 Re = 0.125
@@ -55,11 +55,6 @@ VARIANTS = {
     "paper resolution": ("\n[mesh]\nsurface_nodes = 150\nfar_size = 0.25\ngrading = 0.2\n"
                          "\n[time]\nt_end = 40.0\nsteady_tol = 2e-3\nsteady_window = 3.0\n"),
 }
-
-
-def reference_D(ca: float = 0.2) -> float:
-    with open(PRECISE, newline="") as f:
-        return next(float(r["p0_D"]) for r in csv.DictReader(f) if float(r["flow.Ca"]) == ca)
 
 
 def run_once(case: pathlib.Path, out: pathlib.Path) -> dict:
@@ -83,7 +78,7 @@ def main(argv=None) -> None:
     ap.add_argument("--write", action="store_true")
     a = ap.parse_args(argv)
     names = a.only or list(VARIANTS)
-    ref = reference_D()
+    ref = references()[0.2]
     with tempfile.TemporaryDirectory(prefix="almansi_bench_point_") as tmp:
         tmp = pathlib.Path(tmp)
         cases = {}

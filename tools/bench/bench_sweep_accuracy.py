@@ -31,34 +31,15 @@ import sys
 import tempfile
 import time
 
+from tools.bench.bench_point import BASE, VARIANTS
+from tools.studies.accuracy_model import PRECISE, references
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 OUT = ROOT / "docs" / "data" / "bench_sweep_accuracy.json"
-PRECISE = ROOT / "docs" / "data" / "ca_sweep_precise.csv"
 SHIPPED = ROOT / "cases" / "ca_sweep"
 
-REQUEST_CASE = """[flow]
-Re = 0.125
-Ca = 0.2
-
-[channel]
-H = 8.0
-L = 16.0
-
-[[particles]]
-center = [8.0, 4.0]
-diameter = 1.0
-
-[run]
-accuracy = 1e-3
-
-[output]
-fields_interval = 0.0
-"""
-
-
-def references() -> dict[float, float]:
-    with open(PRECISE, newline="") as f:
-        return {float(r["flow.Ca"]): float(r["p0_D"]) for r in csv.DictReader(f)}
+#: the shipped sweep's case asked for an accuracy (no fields: a sweep point needs none)
+REQUEST_CASE = BASE + VARIANTS["request"] + "\n[output]\nfields_interval = 0.0\n"
 
 
 def run_sweep(folder: pathlib.Path) -> tuple[float, list[dict]]:

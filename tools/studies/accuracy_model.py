@@ -16,13 +16,12 @@ steady to 0.1%).
                                            [--tols 1e-3] [--t-end 20] [--trace transported]
                                            [--start tank_treading] [--runs FILE] [--workers 2]
     python -m tools.studies.accuracy_model --reuse OLD.json [--ca ...] [--nodes ...] [--tols ...]
-    python -m tools.studies.accuracy_model --fit [--start tank_treading] [--runs FILE]
+    python -m tools.studies.accuracy_model --fit [--runs FILE ...]
 
-The model almansi uses is fitted on the circle runs (``--fit``).  The tank-treading runs
-(2026-12-25) were made by ``--measure --start tank_treading --runs
-docs/data/accuracy_runs_tt.json --workers 2`` with ``--nodes 32 48 64 100 --tols 1e-3``
-and ``--nodes 32 48 64 --tols 1e-2``; a fit on them (``--fit --start tank_treading --runs
-docs/data/accuracy_runs_tt.json``) chooses more nodes, not fewer
+``--fit`` fits the model almansi uses on the runs of both starts (see :func:`fit`).  The
+tank-treading runs (2026-12-25) were made by ``--measure --start tank_treading
+--workers 2`` with ``--nodes 32 48 64 100 --tols 1e-3`` and ``--nodes 32 48 64 --tols
+1e-2``; a fit of every term on them alone chooses more nodes, not fewer
 (docs/notes/2026-12-25-time-to-answer.md).
 
 The circle runs were made by ``--measure --start circle --nodes 32 48 64 --tols 1e-3
@@ -123,11 +122,10 @@ def start_of(run: dict) -> str:
     return run.get("start", "circle")
 
 
-def measure(args) -> None:
-    """Run the missing points, ``--workers`` at a time, each alone in its process; the
-    runs file is written by this process only, after each point."""
+def measure(args, runs_file: pathlib.Path) -> None:
+    """Run the missing points, ``--workers`` at a time, each alone in its process, into
+    ``runs_file``, which this process alone writes, after each point."""
     from concurrent.futures import ProcessPoolExecutor, as_completed
-    runs_file = args.runs
     data = json.loads(runs_file.read_text()) if runs_file.exists() else {"runs": []}
     default = "constrained"
     have = {(r["Ca"], r["nodes"], r["tol"], r["t_end"], r.get("stress_trace", default),
@@ -349,11 +347,10 @@ def main(argv=None) -> None:
                     help="solver.stress_trace of the runs (default: almansi's; only "
                          "default-trace runs are fitted)")
     ap.add_argument("--start", choices=["circle", "tank_treading"], default="circle",
-                    help="start.shape of the runs made and of the runs fitted (the model "
-                         "almansi uses is fitted on the circle runs)")
+                    help="start.shape of the runs --measure makes")
     ap.add_argument("--runs", type=pathlib.Path, nargs="+", default=None,
-                    help="the runs file(s) (default: measure into the one of --start; fit "
-                         "on both)")
+                    help="runs file(s): where --measure adds its runs (default: that of "
+                         "--start) and what --fit reads (default: both)")
     ap.add_argument("--workers", type=int, default=1, help="points run at a time")
     ap.add_argument("--reuse", type=pathlib.Path, default=None,
                     help="add these points from an earlier runs file instead of running them")
@@ -361,10 +358,8 @@ def main(argv=None) -> None:
     if args.reuse is not None:
         reuse(args.reuse, args)
     if args.measure:
-        if args.runs is None:
-            args.runs = [RUNS_TT if args.start == "tank_treading" else RUNS]
-        args.runs = args.runs[0]
-        measure(args)
+        default = RUNS_TT if args.start == "tank_treading" else RUNS
+        measure(args, args.runs[0] if args.runs else default)
     if args.fit:
         fit(tuple(args.runs or (RUNS, RUNS_TT)))
 
